@@ -1,0 +1,42 @@
+cmake_minimum_required(VERSION 3.18)
+project(navfusion LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE Release)
+endif()
+
+option(NAVFUSION_NATIVE "Optimise for the build machine (-march=native); never for wheels" OFF)
+option(NAVFUSION_SANITIZE "Build with AddressSanitizer + UndefinedBehaviorSanitizer" OFF)
+
+find_package(Python REQUIRED COMPONENTS Interpreter Development.Module)
+find_package(pybind11 CONFIG REQUIRED)
+
+# Eigen comes from the PyPI build requirement cmeel-eigen: no system package needed.
+execute_process(COMMAND "${Python_EXECUTABLE}" -m cmeel cmake
+                OUTPUT_VARIABLE cmeel_prefix OUTPUT_STRIP_TRAILING_WHITESPACE)
+list(APPEND CMAKE_PREFIX_PATH "${cmeel_prefix}")
+find_package(Eigen3 CONFIG REQUIRED)
+
+# The core: a plain C++17 library without Python.
+add_library(navfusion_core STATIC csrc/point_map.cpp)
+target_include_directories(navfusion_core PUBLIC csrc)
+target_link_libraries(navfusion_core PUBLIC Eigen3::Eigen)
+
+set(nf_opt "$<$<CONFIG:Release>:-O3>")
+target_compile_options(navfusion_core PRIVATE ${nf_opt} -Wall -Wextra)
+if(NAVFUSION_NATIVE)
+  target_compile_options(navfusion_core PRIVATE -march=native)
+endif()
+if(NAVFUSION_SANITIZE)
+  set(nf_san -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
+  target_compile_options(navfusion_core PUBLIC ${nf_san} -O1 -g)
+  target_link_options(navfusion_core PUBLIC ${nf_san})
+endif()
+
+pybind11_add_module(_fusion MODULE csrc/bindings.cpp)
+target_link_libraries(_fusion PRIVATE navfusion_core)
+target_compile_options(_fusion PRIVATE ${nf_opt})
+install(TARGETS _fusion LIBRARY DESTINATION navfusion)
