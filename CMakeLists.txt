@@ -26,7 +26,8 @@ target_include_directories(navfusion_core PUBLIC csrc)
 target_link_libraries(navfusion_core PUBLIC Eigen3::Eigen)
 
 set(nf_opt "$<$<CONFIG:Release>:-O3>")
-target_compile_options(navfusion_core PRIVATE ${nf_opt} -Wall -Wextra)
+# -ffp-contract=off: no FMA contraction, so float32 distances match numpy bit for bit.
+target_compile_options(navfusion_core PRIVATE ${nf_opt} -Wall -Wextra -ffp-contract=off)
 if(NAVFUSION_NATIVE)
   target_compile_options(navfusion_core PRIVATE -march=native)
 endif()

@@ -1,0 +1,127 @@
+// The only file that knows about Python: converts arrays, releases the GIL, maps exceptions.
+// Argument checking (dtypes, shapes, contiguity) lives in navfusion/fusion.py; the core
+// re-checks values (NaN, ranges) itself.
+#include <pybind11/numpy.h>
+#include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
+
+#include "point_map.hpp"
+
+namespace py = pybind11;
+using navfusion::PointMap;
+using navfusion::PointMapConfig;
+
+namespace {
+
+using FloatArray = py::array_t<float, py::array::c_style>;
+
+void check_rows(const py::array& a, py::ssize_t cols, const char* name) {
+  if (a.ndim() != 2 || a.shape(1) != cols)
+    throw navfusion::InputError(std::string(name) + " must have shape (N, " + std::to_string(cols) + ")");
+}
+
+}  // namespace
+
+PYBIND11_MODULE(_fusion, m) {
+  m.doc() = "navfusion C++ point-fusion core (private; use navfusion.PointMap)";
+  py::register_exception<navfusion::CapacityError>(m, "CapacityError", PyExc_RuntimeError);
+
+  py::class_<navfusion::IntegrateStats>(m, "IntegrateStats")
+      .def_readonly("inserted", &navfusion::IntegrateStats::inserted)
+      .def_readonly("fused", &navfusion::IntegrateStats::fused)
+      .def("__repr__", [](const navfusion::IntegrateStats& s) {
+        return "IntegrateStats(inserted=" + std::to_string(s.inserted) + ", fused=" + std::to_string(s.fused) + ")";
+      });
+
+  py::class_<PointMap>(m, "PointMap")
+      .def(py::init([](int num_classes, double block_size, double merge_radius, double link_min,
+                       double link_max, int64_t max_points) {
+             PointMapConfig c;
+             c.num_classes = num_classes;
+             c.block_size = block_size;
+             c.merge_radius = merge_radius;
+             c.link_radius_min = link_min;
+             c.link_radius_max = link_max;
+             c.max_points = max_points;
+             return new PointMap(c);
+           }),
+           py::arg("num_classes"), py::arg("block_size"), py::arg("merge_radius"),
+           py::arg("link_radius_min"), py::arg("link_radius_max"), py::arg("max_points"))
+      .def("__len__", &PointMap::size)
+      .def("integrate",
+           [](PointMap& self, FloatArray points, FloatArray probs) {
+             check_rows(points, 3, "points");
+             check_rows(probs, self.config().num_classes, "probs");
+             if (points.shape(0) != probs.shape(0))
+               throw navfusion::InputError("points and probs must have the same number of rows");
+             const float* pp = points.data();
+             const float* pr = probs.data();
+             const int64_t n = points.shape(0);
+             py::gil_scoped_release nogil;
+             return self.integrate(pp, pr, n);
+           })
+      .def("insert_unmerged",
+           [](PointMap& self, FloatArray points, FloatArray probs) {
+             check_rows(points, 3, "points");
+             check_rows(probs, self.config().num_classes, "probs");
+             if (points.shape(0) != probs.shape(0))
+               throw navfusion::InputError("points and probs must have the same number of rows");
+             const float* pp = points.data();
+             const float* pr = probs.data();
+             const int64_t n = points.shape(0);
+             py::gil_scoped_release nogil;
+             self.insert_unmerged(pp, pr, n);
+           })
+      .def("positions",
+           [](const PointMap& self) {
+             FloatArray out({self.size(), py::ssize_t(3)});
+             self.copy_positions(out.mutable_data());
+             return out;
+           })
+      .def("probs",
+           [](const PointMap& self) {
+             FloatArray out({self.size(), py::ssize_t(self.config().num_classes)});
+             self.copy_probs(out.mutable_data());
+             return out;
+           })
+      .def("links",
+           [](const PointMap& self) {
+             py::array_t<int32_t> out({self.size(), py::ssize_t(PointMap::kOctants)});
+             self.copy_links(out.mutable_data());
+             return out;
+           })
+      .def("consistency",
+           [](PointMap& self) {
+             FloatArray out(self.size());
+             float* o = out.mutable_data();
+             py::gil_scoped_release nogil;
+             self.copy_consistency(o);
+             return out;
+           })
+      .def("refresh_consistency", [](PointMap& self) {
+        py::gil_scoped_release nogil;
+        self.refresh_consistency();
+      })
+      .def("identify",
+           [](const PointMap& self, int category, double threshold, int rule) {
+             std::vector<int64_t> idx;
+             {
+               py::gil_scoped_release nogil;
+               idx = self.identify(category, threshold, static_cast<navfusion::IdentifyRule>(rule));
+             }
+             py::array_t<int64_t> out(py::ssize_t(idx.size()));
+             std::copy(idx.begin(), idx.end(), out.mutable_data());
+             return out;
+           })
+      .def("sample",
+           [](PointMap& self, int64_t k, uint64_t seed) {
+             if (k < 0) throw navfusion::InputError("k must be non-negative");
+             FloatArray out({py::ssize_t(k), py::ssize_t(3 + self.config().num_classes + 1)});
+             float* o = out.mutable_data();
+             py::gil_scoped_release nogil;
+             self.sample(k, seed, o);
+             return out;
+           })
+      .def_property_readonly("nbytes", &PointMap::nbytes)
+      .def("clear", &PointMap::clear);
+}

@@ -1,0 +1,120 @@
+// PointMap: the fused 3D semantic point map of the paper (Sec. 3.2 and appendix).
+//
+// Semantics (the brute-force reference in tests/ defines the same):
+// * Points of one integrate() call are processed in row order; each sees every point stored
+//   before it. Input probability rows are normalised to sum 1 first.
+// * Distances are evaluated in float32 on the stored float32 coordinates:
+//   d2 = dx*dx + dy*dy + dz*dz (no FMA), radii squared in float32.
+// * If the nearest stored point q has d2 < merge_radius^2 the observation is fused into q:
+//   q.probs = normalise(max(q.probs, p.probs)) per class; ties go to the lowest index; stored
+//   positions never move. Otherwise p is appended.
+// * links[i][o] = the nearest other point j with r0^2 <= d2 <= r1^2 in octant
+//   o = 4*[x_j >= x_i] + 2*[y_j >= y_i] + [z_j >= z_i] (ties: lowest index), kept exact under
+//   insertion because a new point updates the links of every point it is nearer to.
+// * consistency[i] = max over linked j of KL(p_i || p_j) with
+//   KL(p||q) = sum_k p_k (log(p_k + 1e-6) - log(q_k + 1e-6)); 0 without links. It is refreshed
+//   lazily: integrate() only marks what changed, refresh_consistency() recomputes the logs of the
+//   changed points and the KL of every point whose own probabilities, links or linked points'
+//   probabilities changed.
+//
+// Memory per point: xyz (12 B) + probs and log-probs (8 M B) + links (32 B) + consistency (4 B)
+// + flags (1 B) + its share of the grid (~20-40 B).
+#pragma once
+
+#include <cstdint>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "block_grid.hpp"
+
+namespace navfusion {
+
+struct PointMapConfig {
+  int num_classes = 21;
+  double block_size = 0.10;
+  double merge_radius = 0.04;
+  double link_radius_min = 0.04;
+  double link_radius_max = 0.15;
+  int64_t max_points = 2000000;
+};
+
+struct IntegrateStats {
+  int64_t inserted = 0;
+  int64_t fused = 0;
+};
+
+// Thrown for bad input; the map is unchanged when it is thrown.
+class InputError : public std::invalid_argument {
+ public:
+  using std::invalid_argument::invalid_argument;
+};
+// Thrown when an integrate() call would exceed max_points; the map is unchanged.
+class CapacityError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+enum class IdentifyRule { kTwoRing = 0, kRelease = 1 };
+
+class PointMap {
+ public:
+  static constexpr int kOctants = 8;
+  static constexpr float kLogEps = 1e-6f;
+
+  explicit PointMap(const PointMapConfig& config);
+
+  const PointMapConfig& config() const { return cfg_; }
+  int64_t size() const { return static_cast<int64_t>(x_.size()); }
+
+  // Fuses n observations. points: n*3 floats (xyz, metres); probs: n*M floats (>= 0, rows with
+  // a positive sum). Validates everything before changing anything.
+  IntegrateStats integrate(const float* points, const float* probs, int64_t n);
+
+  // Adds the points of a saved map verbatim: rows must be normalised and points at least
+  // merge_radius apart (checked; on failure a partly filled map is left, so use a fresh map).
+  void insert_unmerged(const float* points, const float* probs, int64_t n);
+
+  void refresh_consistency();
+  bool consistency_dirty() const { return !dirty_probs_.empty() || !dirty_links_.empty(); }
+
+  // Copies out (P*3), (P*M), (P*8) and (P) arrays. consistency refreshes first.
+  void copy_positions(float* out) const;
+  void copy_probs(float* out) const;
+  void copy_links(int32_t* out) const;
+  void copy_consistency(float* out);
+
+  // Indices (ascending) of points accepted as the target `category` at threshold tau.
+  std::vector<int64_t> identify(int category, double threshold, IdentifyRule rule) const;
+
+  // k rows of (3 + M + 1) floats: xyz, probs, consistency of k distinct points drawn uniformly
+  // without replacement (ascending index order); zero rows pad when fewer than k points exist.
+  void sample(int64_t k, uint64_t seed, float* out);
+
+  size_t nbytes() const;
+  void clear();
+
+ private:
+  void validate(const float* points, const float* probs, int64_t n) const;
+  int64_t count_inserts(const float* points, int64_t n) const;
+  int32_t nearest_within_merge(float px, float py, float pz) const;
+  void fuse_into(int32_t q, const float* p_normalised);
+  int32_t append(float px, float py, float pz, const float* p_normalised);
+  void link_new_point(int32_t i);
+  void mark_links_dirty(int32_t i);
+  float kl_max(int64_t i) const;
+
+  PointMapConfig cfg_;
+  int M_;
+  float merge2_, link_lo2_, link_hi2_;
+  BlockGrid grid_;
+  std::vector<float> x_, y_, z_;
+  std::vector<float> probs_;       // P*M, rows sum to 1
+  std::vector<float> logp_;        // P*M, log(probs + 1e-6), valid for points not prob-dirty
+  std::vector<int32_t> links_;     // P*8, -1 = no link
+  std::vector<float> consistency_; // P, valid for points not dirty
+  std::vector<uint8_t> flags_;     // bit 0: probs changed, bit 1: links changed
+  std::vector<int32_t> dirty_probs_, dirty_links_;
+};
+
+}  // namespace navfusion
