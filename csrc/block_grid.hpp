@@ -3,24 +3,27 @@
 // Space is cut into cubic blocks of side `block_size`; a block is found by its integer key
 // floor(p / block_size). Blocks are grouped into bricks of 8x8x8 blocks; bricks live in an
 // open-addressing hash table, and a brick is a dense table of 512 block heads, so a lookup is one
-// hash probe per brick plus an array read. A block stores its points in a chain of 128-byte
-// chunks holding up to 7 points each (coordinates inline, so a radius query streams through
-// contiguous memory without touching the global point arrays).
+// hash probe per brick plus an array read. A block stores its points in a chain of 64-byte
+// chunks (one cache line) of up to 3 points each, coordinates inline, so a radius query reads
+// one line per few points without touching the global point arrays. (With 10 cm blocks and a
+// 4 cm merge radius a block on a surface holds 2-4 points, so bigger chunks waste memory.)
 //
 // Guarantees: `for_each_in_radius` visits every stored point q with |q - p| <= r (a
 // conservative superset; callers test the exact distance). Insertion is O(1) amortised; no
 // point ever moves. Not thread-safe for concurrent mutation.
 #pragma once
 
-#include <array>
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <vector>
 
+#include "paged.hpp"
+
 namespace navfusion {
 
 struct alignas(64) Chunk {
-  static constexpr int kCapacity = 7;
+  static constexpr int kCapacity = 3;
   float x[kCapacity];
   float y[kCapacity];
   float z[kCapacity];
@@ -28,17 +31,18 @@ struct alignas(64) Chunk {
   int32_t count;
   int32_t next;  // next chunk of the same block, -1 at the end
 };
-static_assert(sizeof(Chunk) == 128, "a chunk is two cache lines");
+static_assert(sizeof(Chunk) == 64, "a chunk is one cache line");
 
 class BlockGrid {
  public:
   static constexpr int kBrickBits = 3;  // 8 blocks per brick side
   static constexpr int kBrickSide = 1 << kBrickBits;
   static constexpr int kBrickBlocks = kBrickSide * kBrickSide * kBrickSide;
-  // Block keys are kept within +-2^24 so that brick keys pack into 21 bits per axis.
+  // Block keys are kept within +-2^23 so that brick keys pack into 21 bits per axis.
   static constexpr int64_t kMaxBlockKey = int64_t(1) << 23;
 
-  explicit BlockGrid(double block_size) : block_size_(block_size), inv_block_(1.0 / block_size) {
+  explicit BlockGrid(double block_size)
+      : block_size_(block_size), inv_block_(1.0 / block_size), bricks_(kBrickBlocks), chunks_(1) {
     table_keys_.assign(kInitialTable, kEmptyKey);
     table_vals_.assign(kInitialTable, -1);
   }
@@ -46,74 +50,81 @@ class BlockGrid {
   double block_size() const { return block_size_; }
 
   // Integer block coordinate of a coordinate (floor division).
-  int64_t block_of(double v) const { return static_cast<int64_t>(std::floor(v * inv_block_)); }
+  int64_t block_of(double v) const {
+    // floor() without a libm call (baseline x86-64 has no SSE4.1 round); exact for |v| < 2^53.
+    const double q = v * inv_block_;
+    const int64_t t = static_cast<int64_t>(q);
+    return t - (q < double(t));
+  }
 
   // Adds point `id` at (x, y, z) to its block.
   void insert(int32_t id, float x, float y, float z) {
-    int64_t bx = block_of(x), by = block_of(y), bz = block_of(z);
-    int32_t brick = find_or_add_brick(bx >> kBrickBits, by >> kBrickBits, bz >> kBrickBits);
-    int32_t& head = bricks_[brick][local_index(bx, by, bz)];
+    const int64_t bx = block_of(x), by = block_of(y), bz = block_of(z);
+    const int32_t brick = find_or_add_brick(bx >> kBrickBits, by >> kBrickBits, bz >> kBrickBits);
+    int32_t& head = bricks_.row(brick)[local_index(bx, by, bz)];
     if (head < 0 || chunks_[head].count == Chunk::kCapacity) {
       // A full (or missing) head chunk gets a fresh chunk in front of it.
-      int32_t c = static_cast<int32_t>(chunks_.size());
-      grow(chunks_, chunks_.size() + 1);
-      chunks_.emplace_back();
-      chunks_[c].count = 0;
-      chunks_[c].next = head;
+      const int32_t c = static_cast<int32_t>(chunks_.size());
+      Chunk& fresh = *chunks_.push_row();
+      fresh.count = 0;
+      fresh.next = head;
       head = c;
     }
     Chunk& ch = chunks_[head];
-    int s = ch.count++;
+    const int s = ch.count++;
     ch.x[s] = x;
     ch.y[s] = y;
     ch.z[s] = z;
     ch.id[s] = id;
   }
 
-  // Calls fn(id, x, y, z) for every stored point in the blocks that intersect the ball of radius
-  // r around p (a superset of the points within r).
+  // Calls fn(id, x, y, z) for every stored point in the blocks that intersect the ball of
+  // radius r around p (a superset of the points within r).
   template <class Fn>
   void for_each_in_radius(float px, float py, float pz, double r, Fn&& fn) const {
-    const double eps = 1e-6;  // guards the floor() of bounds against rounding
-    const double re = r + eps;
+    const double r2 = (r + kEps) * (r + kEps);
+    auto limit = [r2] { return r2; };
+    visit(px, py, pz, r, limit, fn);
+  }
+
+  // Like for_each_in_radius, but visits the point's own block first and then skips every block
+  // farther than sqrt(limit2()) — for nearest-neighbour queries whose bound shrinks as they go.
+  template <class Limit, class Fn>
+  void for_each_nearest_first(float px, float py, float pz, double r, Limit&& limit2, Fn&& fn) const {
+    const int64_t bx = block_of(px), by = block_of(py), bz = block_of(pz);
+    const int32_t brick = find_brick(pack(bx >> kBrickBits, by >> kBrickBits, bz >> kBrickBits));
+    const int32_t own = brick < 0 ? -1 : bricks_.row(brick)[local_index(bx, by, bz)];
+    scan_chain(own, fn);
+    visit(px, py, pz, r, limit2, fn, own);
+  }
+
+  // Cache hints for a coming query around p: stage 0 fetches the block slots, stage 1 (issued
+  // later, when the slots have arrived) the head chunks. Changes nothing.
+  void prefetch(float px, float py, float pz, double r, int stage) const {
+    const double re = r + kEps;
     const int64_t x0 = block_of(px - re), x1 = block_of(px + re);
     const int64_t y0 = block_of(py - re), y1 = block_of(py + re);
     const int64_t z0 = block_of(pz - re), z1 = block_of(pz + re);
-    const double r2 = re * re;
-    int64_t cached_key = -1;
-    int32_t cached_brick = -1;
-    for (int64_t bx = x0; bx <= x1; ++bx) {
-      const double gx = axis_gap(px, bx);
-      const double gx2 = gx * gx;
-      if (gx2 > r2) continue;
-      for (int64_t by = y0; by <= y1; ++by) {
-        const double gy = axis_gap(py, by);
-        const double gxy2 = gx2 + gy * gy;
-        if (gxy2 > r2) continue;
+    for (int64_t bx = x0; bx <= x1; ++bx)
+      for (int64_t by = y0; by <= y1; ++by)
         for (int64_t bz = z0; bz <= z1; ++bz) {
-          const double gz = axis_gap(pz, bz);
-          if (gxy2 + gz * gz > r2) continue;
-          const int64_t key = pack(bx >> kBrickBits, by >> kBrickBits, bz >> kBrickBits);
-          if (key != cached_key) {
-            cached_key = key;
-            cached_brick = find_brick(key);
-          }
-          if (cached_brick < 0) continue;
-          for (int32_t c = bricks_[cached_brick][local_index(bx, by, bz)]; c >= 0; c = chunks_[c].next) {
-            const Chunk& ch = chunks_[c];
-            for (int s = 0; s < ch.count; ++s) fn(ch.id[s], ch.x[s], ch.y[s], ch.z[s]);
+          const int32_t brick = find_brick(pack(bx >> kBrickBits, by >> kBrickBits, bz >> kBrickBits));
+          if (brick < 0) continue;
+          const int32_t* slot = bricks_.row(brick) + local_index(bx, by, bz);
+          if (stage == 0) {
+            __builtin_prefetch(slot);
+          } else if (*slot >= 0) {
+            __builtin_prefetch(&chunks_[*slot]);
           }
         }
-      }
-    }
   }
 
   size_t num_bricks() const { return bricks_.size(); }
   size_t num_chunks() const { return chunks_.size(); }
 
   size_t nbytes() const {
-    return bricks_.capacity() * sizeof(Brick) + chunks_.capacity() * sizeof(Chunk) +
-           table_keys_.capacity() * sizeof(int64_t) + table_vals_.capacity() * sizeof(int32_t);
+    return bricks_.nbytes() + chunks_.nbytes() + table_keys_.capacity() * sizeof(int64_t) +
+           table_vals_.capacity() * sizeof(int32_t);
   }
 
   void clear() {
@@ -123,23 +134,59 @@ class BlockGrid {
     table_vals_.assign(kInitialTable, -1);
   }
 
-  // Grows a vector's capacity by 1.25x (not libstdc++'s 2x) to keep memory per point low.
-  template <class V>
-  static void grow(V& v, size_t needed) {
-    if (needed <= v.capacity()) return;
-    size_t cap = v.capacity() + v.capacity() / 4;
-    v.reserve(cap > needed ? cap : needed);
-  }
-
  private:
-  using Brick = std::array<int32_t, kBrickBlocks>;
   static constexpr size_t kInitialTable = 64;
   static constexpr int64_t kEmptyKey = -1;
+  static constexpr double kEps = 1e-6;  // metres; guards block bounds against rounding
 
-  // Distance along one axis from v to the block interval [k*b, (k+1)*b] (0 inside).
+  template <class Fn>
+  void scan_chain(int32_t c, Fn& fn) const {
+    for (; c >= 0; c = chunks_[c].next) {
+      const Chunk& ch = chunks_[c];
+      for (int s = 0; s < ch.count; ++s) fn(ch.id[s], ch.x[s], ch.y[s], ch.z[s]);
+    }
+  }
+
+  // Visits the chains of all blocks within r of p whose gap to p is within limit2(), except
+  // the chain starting at `skip`.
+  template <class Limit, class Fn>
+  void visit(float px, float py, float pz, double r, Limit& limit2, Fn& fn, int32_t skip = -1) const {
+    const double re = r + kEps;
+    const int64_t x0 = block_of(px - re), x1 = block_of(px + re);
+    const int64_t y0 = block_of(py - re), y1 = block_of(py + re);
+    const int64_t z0 = block_of(pz - re), z1 = block_of(pz + re);
+    int64_t cached_key = -1;
+    int32_t cached_brick = -1;
+    for (int64_t bx = x0; bx <= x1; ++bx) {
+      const double gx = axis_gap(px, bx);
+      const double gx2 = gx * gx;
+      if (gx2 > limit2()) continue;
+      for (int64_t by = y0; by <= y1; ++by) {
+        const double gy = axis_gap(py, by);
+        const double gxy2 = gx2 + gy * gy;
+        if (gxy2 > limit2()) continue;
+        for (int64_t bz = z0; bz <= z1; ++bz) {
+          const double gz = axis_gap(pz, bz);
+          if (gxy2 + gz * gz > limit2()) continue;
+          const int64_t key = pack(bx >> kBrickBits, by >> kBrickBits, bz >> kBrickBits);
+          if (key != cached_key) {
+            cached_key = key;
+            cached_brick = find_brick(key);
+          }
+          if (cached_brick < 0) continue;
+          const int32_t head = bricks_.row(cached_brick)[local_index(bx, by, bz)];
+          if (head != skip) scan_chain(head, fn);
+        }
+      }
+    }
+  }
+
+  // Distance along one axis from v to the block interval [k*b, (k+1)*b] (0 inside), shrunk by
+  // kEps so that rounding never prunes a block holding a point within range.
   double axis_gap(double v, int64_t k) const {
     const double lo = k * block_size_, hi = lo + block_size_;
-    return v < lo ? lo - v : (v > hi ? v - hi : 0.0);
+    const double g = v < lo ? lo - v : (v > hi ? v - hi : 0.0);
+    return g > kEps ? g - kEps : 0.0;
   }
 
   static int local_index(int64_t bx, int64_t by, int64_t bz) {
@@ -175,9 +222,8 @@ class BlockGrid {
     if (b >= 0) return b;
     if (2 * (bricks_.size() + 1) > table_keys_.size()) rehash(2 * table_keys_.size());
     b = static_cast<int32_t>(bricks_.size());
-    grow(bricks_, bricks_.size() + 1);
-    bricks_.emplace_back();
-    bricks_.back().fill(-1);
+    int32_t* slots = bricks_.push_row();
+    std::fill(slots, slots + kBrickBlocks, -1);
     place(key, b);
     return b;
   }
@@ -203,8 +249,8 @@ class BlockGrid {
 
   double block_size_;
   double inv_block_;
-  std::vector<Brick> bricks_;
-  std::vector<Chunk> chunks_;
+  RowStore<int32_t, 4> bricks_;  // one row of 512 chunk heads per brick, 16 bricks a page
+  RowStore<Chunk> chunks_;
   std::vector<int64_t> table_keys_;
   std::vector<int32_t> table_vals_;
 };

@@ -20,6 +20,39 @@ inline int octant(float ax, float ay, float az, float bx, float by, float bz) {
   return (bx >= ax) << 2 | (by >= ay) << 1 | int(bz >= az);
 }
 
+// Sum of f(0) + ... + f(n - 1) in 8 independent lanes: no serial dependency chain, so the
+// compiler vectorises it (the order of a float sum is immaterial here: values are compared
+// with tolerances, never bit for bit).
+template <class F>
+inline float lane_sum(int n, F&& f) {
+  float a[8] = {0, 0, 0, 0, 0, 0, 0, 0};
+  int k = 0;
+  for (; k + 8 <= n; k += 8)
+    for (int l = 0; l < 8; ++l) a[l] += f(k + l);
+  for (int l = 0; k + l < n; ++l) a[l] += f(k + l);
+  return ((a[0] + a[1]) + (a[2] + a[3])) + ((a[4] + a[5]) + (a[6] + a[7]));
+}
+
+// Natural log of a positive normal float, |error| < 2e-6 (float rounding of the exponent
+// term dominates): log(m 2^e) = e ln 2 + 2 atanh(s), s = (m - 1) / (m + 1), m in [1, 2).
+// Branch-free, so loops over it vectorise.
+inline float fast_log(float x) {
+  uint32_t u;
+  std::memcpy(&u, &x, sizeof u);
+  const float e = float(int32_t(u >> 23) - 127);
+  u = (u & 0x007fffffu) | 0x3f800000u;
+  float m;
+  std::memcpy(&m, &u, sizeof m);
+  const float s = (m - 1.0f) / (m + 1.0f), s2 = s * s;
+  const float series =
+      s * (2.0f + s2 * (2.0f / 3 + s2 * (2.0f / 5 + s2 * (2.0f / 7 + s2 * (2.0f / 9 + s2 * (2.0f / 11 + s2 * (2.0f / 13)))))));
+  return e * 0.693147180559945f + series;
+}
+
+void log_row(const float* __restrict p, float* __restrict lp, int M) {
+  for (int k = 0; k < M; ++k) lp[k] = fast_log(p[k] + PointMap::kLogEps);
+}
+
 inline float square32(double r) {
   const float f = static_cast<float>(r);
   return f * f;
@@ -57,7 +90,9 @@ constexpr double kMaxCoordinate = 1.0e5;
 
 }  // namespace
 
-PointMap::PointMap(const PointMapConfig& c) : cfg_(c), M_(c.num_classes), grid_(c.block_size) {
+PointMap::PointMap(const PointMapConfig& c)
+    : cfg_(c), M_(c.num_classes), grid_(c.block_size), xyz_(3), probs_(c.num_classes),
+      logp_(c.num_classes), links_(kOctants), consistency_(1), flags_(1) {
   if (c.num_classes < 1 || c.num_classes > 4096)
     throw InputError("num_classes must be in [1, 4096], got " + std::to_string(c.num_classes));
   if (!(c.block_size > 0.0) || !std::isfinite(c.block_size))
@@ -78,24 +113,54 @@ PointMap::PointMap(const PointMapConfig& c) : cfg_(c), M_(c.num_classes), grid_(
 
 void PointMap::validate(const float* points, const float* probs, int64_t n) const {
   if (n < 0) throw InputError("negative number of points");
+  // Fast path on the bit patterns (integer max reductions vectorise, float ones do not):
+  // |coordinate| <= 1e5 and probabilities in [0, FLT_MAX / 4096] compare as unsigned integers
+  // (negative values, NaN and inf compare above), a row with a positive value has a positive
+  // signed maximum. Only when something fails does the slow pass below run, to name the row
+  // (or to accept -0.0).
+  const float lim = static_cast<float>(kMaxCoordinate);
+  const float vmax = std::numeric_limits<float>::max() / 4096;
+  auto bits = [](const float* v) {
+    uint32_t b;
+    std::memcpy(&b, v, sizeof b);
+    return b;
+  };
+  uint32_t worst_xyz = 0, worst_prob = 0;
+  for (int64_t i = 0; i < n * 3; ++i) {
+    const uint32_t b = bits(points + i) & 0x7fffffffu;
+    worst_xyz = b > worst_xyz ? b : worst_xyz;
+  }
+  bool ok = worst_xyz <= bits(&lim);
+  for (int64_t r = 0; r < n && ok; ++r) {
+    const float* p = probs + r * M_;
+    int32_t best = 0;
+    for (int k = 0; k < M_; ++k) {
+      const uint32_t b = bits(p + k);
+      worst_prob = b > worst_prob ? b : worst_prob;
+      best = int32_t(b) > best ? int32_t(b) : best;
+    }
+    ok = best > 0;
+  }
+  ok = ok && worst_prob <= bits(&vmax);
+  if (ok) return;
   for (int64_t r = 0; r < n; ++r) {
     for (int a = 0; a < 3; ++a) {
       const float v = points[r * 3 + a];
       if (!std::isfinite(v))
         throw InputError("points[" + std::to_string(r) + "] has a NaN or infinite coordinate");
-      if (std::fabs(v) > kMaxCoordinate)
-        throw InputError("points[" + std::to_string(r) + "] lies beyond +-1e5 m");
+      if (std::fabs(v) > lim) throw InputError("points[" + std::to_string(r) + "] lies beyond +-1e5 m");
     }
     const float* p = probs + r * M_;
-    double sum = 0.0;
+    float sum = 0.0f;
     for (int k = 0; k < M_; ++k) {
-      const float v = p[k];
-      if (!std::isfinite(v))
+      if (!std::isfinite(p[k]))
         throw InputError("probs[" + std::to_string(r) + "] has a NaN or infinite value");
-      if (v < 0.0f) throw InputError("probs[" + std::to_string(r) + "] has a negative value");
-      sum += v;
+      if (p[k] < 0.0f) throw InputError("probs[" + std::to_string(r) + "] has a negative value");
+      if (p[k] > std::numeric_limits<float>::max() / 4096)
+        throw InputError("probs[" + std::to_string(r) + "] has a value above 1e34");
+      sum += p[k];
     }
-    if (!(sum > 0.0) || !std::isfinite(sum))
+    if (!(sum > 0.0f) || !std::isfinite(sum))
       throw InputError("probs[" + std::to_string(r) + "] sums to " + std::to_string(sum) +
                        "; every row needs a positive, finite sum");
   }
@@ -104,13 +169,15 @@ void PointMap::validate(const float* points, const float* probs, int64_t n) cons
 int32_t PointMap::nearest_within_merge(float px, float py, float pz) const {
   int32_t best = -1;
   float best_d2 = merge2_;  // strictly closer than the merge radius
-  grid_.for_each_in_radius(px, py, pz, cfg_.merge_radius, [&](int32_t j, float qx, float qy, float qz) {
-    const float d2 = dist2(px, py, pz, qx, qy, qz);
-    if (d2 < best_d2 || (d2 == best_d2 && best >= 0 && j < best)) {
-      best_d2 = d2;
-      best = j;
-    }
-  });
+  grid_.for_each_nearest_first(
+      px, py, pz, cfg_.merge_radius, [&] { return double(best_d2); },
+      [&](int32_t j, float qx, float qy, float qz) {
+        const float d2 = dist2(px, py, pz, qx, qy, qz);
+        if (d2 < best_d2 || (d2 == best_d2 && best >= 0 && j < best)) {
+          best_d2 = d2;
+          best = j;
+        }
+      });
   return best;
 }
 
@@ -142,11 +209,23 @@ IntegrateStats PointMap::integrate(const float* points, const float* probs, int6
   }
   IntegrateStats stats;
   std::vector<float> p(M_);
+  // Queries are latency bound (block slots and chunks miss the cache), so the blocks of row
+  // r + 4 are requested, and the chunks of row r + 2, while row r is processed.
+  constexpr int64_t kAhead = 16;
+  const double mr = cfg_.merge_radius;
+  for (int64_t r = 0; r < std::min(n, kAhead); ++r)
+    grid_.prefetch(points[r * 3], points[r * 3 + 1], points[r * 3 + 2], mr, 0);
   for (int64_t r = 0; r < n; ++r) {
+    if (r + kAhead < n) {
+      const float* a = points + (r + kAhead) * 3;
+      grid_.prefetch(a[0], a[1], a[2], mr, 0);
+    }
+    if (r + kAhead / 2 < n) {
+      const float* a = points + (r + kAhead / 2) * 3;
+      grid_.prefetch(a[0], a[1], a[2], mr, 1);
+    }
     const float* in = probs + r * M_;
-    float sum = 0.0f;
-    for (int k = 0; k < M_; ++k) sum += in[k];
-    const float inv = 1.0f / sum;
+    const float inv = 1.0f / lane_sum(M_, [in](int k) { return in[k]; });
     for (int k = 0; k < M_; ++k) p[k] = in[k] * inv;
     const float px = points[r * 3], py = points[r * 3 + 1], pz = points[r * 3 + 2];
     const int32_t q = nearest_within_merge(px, py, pz);
@@ -185,14 +264,10 @@ void PointMap::insert_unmerged(const float* points, const float* probs, int64_t 
 
 void PointMap::fuse_into(int32_t q, const float* p) {
   // Paper eq. 1: per-class max over views, then normalise.
-  float* s = &probs_[size_t(q) * M_];
+  float* s = probs_.row(q);
   float fused[4096];
-  float sum = 0.0f;
-  for (int k = 0; k < M_; ++k) {
-    fused[k] = s[k] > p[k] ? s[k] : p[k];
-    sum += fused[k];
-  }
-  const float inv = 1.0f / sum;
+  for (int k = 0; k < M_; ++k) fused[k] = s[k] > p[k] ? s[k] : p[k];
+  const float inv = 1.0f / lane_sum(M_, [&fused](int k) { return fused[k]; });
   bool changed = false;
   for (int k = 0; k < M_; ++k) {
     const float v = fused[k] * inv;
@@ -208,23 +283,16 @@ void PointMap::fuse_into(int32_t q, const float* p) {
 
 int32_t PointMap::append(float px, float py, float pz, const float* p) {
   const int32_t i = static_cast<int32_t>(size());
-  const size_t P = size_t(i) + 1;
-  BlockGrid::grow(x_, P);
-  BlockGrid::grow(y_, P);
-  BlockGrid::grow(z_, P);
-  BlockGrid::grow(probs_, P * M_);
-  BlockGrid::grow(logp_, P * M_);
-  BlockGrid::grow(links_, P * kOctants);
-  BlockGrid::grow(consistency_, P);
-  BlockGrid::grow(flags_, P);
-  x_.push_back(px);
-  y_.push_back(py);
-  z_.push_back(pz);
-  probs_.insert(probs_.end(), p, p + M_);
-  logp_.resize(P * M_);
-  links_.resize(P * kOctants, -1);
-  consistency_.push_back(0.0f);
-  flags_.push_back(kProbsChanged | kLinksChanged);
+  float* xyz = xyz_.push_row();
+  xyz[0] = px;
+  xyz[1] = py;
+  xyz[2] = pz;
+  std::memcpy(probs_.push_row(), p, sizeof(float) * M_);
+  logp_.push_row();  // filled by refresh_consistency
+  int32_t* l = links_.push_row();
+  std::fill(l, l + kOctants, -1);
+  *consistency_.push_row() = 0.0f;
+  *flags_.push_row() = kProbsChanged | kLinksChanged;
   dirty_probs_.push_back(i);
   dirty_links_.push_back(i);
   grid_.insert(i, px, py, pz);
@@ -239,12 +307,12 @@ void PointMap::mark_links_dirty(int32_t j) {
 }
 
 void PointMap::link_new_point(int32_t i) {
-  const float px = x_[i], py = y_[i], pz = z_[i];
+  const float* pi = xyz_.row(i);
+  const float px = pi[0], py = pi[1], pz = pi[2];
   float best_d2[kOctants];
   int32_t best[kOctants];
   std::fill(best_d2, best_d2 + kOctants, std::numeric_limits<float>::infinity());
   std::fill(best, best + kOctants, -1);
-  int32_t* L = links_.data();
   grid_.for_each_in_radius(px, py, pz, cfg_.link_radius_max, [&](int32_t j, float qx, float qy, float qz) {
     if (j == i) return;
     const float d2 = dist2(px, py, pz, qx, qy, qz);
@@ -256,31 +324,29 @@ void PointMap::link_new_point(int32_t i) {
     }
     // Is the new point i nearer to j than j's current link in i's octant? i has the highest
     // index, so it wins only when strictly nearer.
-    const int oj = octant(qx, qy, qz, px, py, pz);
-    int32_t& lj = L[size_t(j) * kOctants + oj];
-    if (lj < 0 || d2 < dist2(qx, qy, qz, x_[lj], y_[lj], z_[lj])) {
-      lj = i;
-      mark_links_dirty(j);
+    int32_t& lj = links_.row(j)[octant(qx, qy, qz, px, py, pz)];
+    if (lj >= 0) {
+      const float* pk = xyz_.row(lj);
+      if (!(d2 < dist2(qx, qy, qz, pk[0], pk[1], pk[2]))) return;
     }
+    lj = i;
+    mark_links_dirty(j);
   });
-  std::copy(best, best + kOctants, L + size_t(i) * kOctants);
+  std::copy(best, best + kOctants, links_.row(i));
 }
 
 float PointMap::kl_max(int64_t i) const {
-  const float* p = &probs_[size_t(i) * M_];
-  const float* lp = &logp_[size_t(i) * M_];
-  float self = 0.0f;
-  for (int k = 0; k < M_; ++k) self += p[k] * lp[k];
+  const float* p = probs_.row(i);
+  const float* lp = logp_.row(i);
+  const float self = lane_sum(M_, [p, lp](int k) { return p[k] * lp[k]; });
   float best = 0.0f;
   bool any = false;
-  const int32_t* L = &links_[size_t(i) * kOctants];
+  const int32_t* L = links_.row(i);
   for (int o = 0; o < kOctants; ++o) {
     const int32_t j = L[o];
     if (j < 0) continue;
-    const float* lq = &logp_[size_t(j) * M_];
-    float cross = 0.0f;
-    for (int k = 0; k < M_; ++k) cross += p[k] * lq[k];
-    const float kl = self - cross;
+    const float* lq = logp_.row(j);
+    const float kl = self - lane_sum(M_, [p, lq](int k) { return p[k] * lq[k]; });
     if (!any || kl > best) best = kl;
     any = true;
   }
@@ -289,21 +355,38 @@ float PointMap::kl_max(int64_t i) const {
 
 void PointMap::refresh_consistency() {
   if (!consistency_dirty()) return;
-  for (int32_t i : dirty_probs_) {
-    const float* p = &probs_[size_t(i) * M_];
-    float* lp = &logp_[size_t(i) * M_];
-    for (int k = 0; k < M_; ++k) lp[k] = std::log(p[k] + kLogEps);
-  }
-  // A point's KL is stale if its probabilities or links changed, or if the probabilities of
-  // a point it links to changed (links are not symmetric, so this needs the scan).
+  for (int32_t i : dirty_probs_) log_row(probs_.row(i), logp_.row(i), M_);
   const int64_t P = size();
-  const int32_t* L = links_.data();
-  const uint8_t* F = flags_.data();
-  for (int64_t i = 0; i < P; ++i) {
-    bool stale = F[i] != 0;
-    const int32_t* li = L + size_t(i) * kOctants;
-    for (int o = 0; o < kOctants && !stale; ++o) stale = li[o] >= 0 && (F[li[o]] & kProbsChanged);
-    if (stale) consistency_[i] = kl_max(i);
+  // A point's KL is stale if its probabilities or links changed, or if the probabilities of a
+  // point it links to changed. Links are not symmetric, so the last case needs a scan of all
+  // links against a bitmap of the changed points (P / 8 bytes: stays in cache). The scan is
+  // branch-free: a missing link (-1) reads bit P, which is never set.
+  std::vector<uint64_t> changed(P / 64 + 1, 0);
+  for (int32_t i : dirty_probs_) changed[i >> 6] |= uint64_t(1) << (i & 63);
+  stale_.clear();
+  for (int64_t base = 0; base < P; base += RowStore<int32_t>::kRows) {
+    const int32_t* L = links_.row(base);
+    const uint8_t* F = &flags_[base];
+    const int64_t rows = std::min<int64_t>(RowStore<int32_t>::kRows, P - base);
+    for (int64_t r = 0; r < rows; ++r) {
+      uint64_t stale = F[r];
+      for (int o = 0; o < kOctants; ++o) {
+        const uint32_t j = std::min(uint32_t(L[r * kOctants + o]), uint32_t(P));
+        stale |= changed[j >> 6] >> (j & 63) & 1;
+      }
+      if (stale) stale_.push_back(int32_t(base + r));
+    }
+  }
+  // KL of the stale points; the log-prob rows of the links of a point a few places ahead are
+  // requested early because they are scattered in memory.
+  constexpr size_t kAhead = 4;
+  for (size_t s = 0; s < stale_.size(); ++s) {
+    if (s + kAhead < stale_.size()) {
+      const int32_t* la = links_.row(stale_[s + kAhead]);
+      for (int o = 0; o < kOctants; ++o)
+        if (la[o] >= 0) __builtin_prefetch(logp_.row(la[o]));
+    }
+    consistency_[stale_[s]] = kl_max(stale_[s]);
   }
   for (int32_t i : dirty_probs_) flags_[i] = 0;
   for (int32_t i : dirty_links_) flags_[i] = 0;
@@ -311,23 +394,15 @@ void PointMap::refresh_consistency() {
   dirty_links_.clear();
 }
 
-void PointMap::copy_positions(float* out) const {
-  for (int64_t i = 0; i < size(); ++i) {
-    out[3 * i] = x_[i];
-    out[3 * i + 1] = y_[i];
-    out[3 * i + 2] = z_[i];
-  }
-}
+void PointMap::copy_positions(float* out) const { xyz_.copy_to(out); }
 
-void PointMap::copy_probs(float* out) const { std::memcpy(out, probs_.data(), probs_.size() * sizeof(float)); }
+void PointMap::copy_probs(float* out) const { probs_.copy_to(out); }
 
-void PointMap::copy_links(int32_t* out) const {
-  std::memcpy(out, links_.data(), links_.size() * sizeof(int32_t));
-}
+void PointMap::copy_links(int32_t* out) const { links_.copy_to(out); }
 
 void PointMap::copy_consistency(float* out) {
   refresh_consistency();
-  std::memcpy(out, consistency_.data(), consistency_.size() * sizeof(float));
+  consistency_.copy_to(out);
 }
 
 std::vector<int64_t> PointMap::identify(int c, double tau, IdentifyRule rule) const {
@@ -336,19 +411,18 @@ std::vector<int64_t> PointMap::identify(int c, double tau, IdentifyRule rule) co
   if (!std::isfinite(tau)) throw InputError("threshold must be finite");
   const int64_t P = size();
   std::vector<uint8_t> cand(P);
-  for (int64_t i = 0; i < P; ++i) cand[i] = double(probs_[size_t(i) * M_ + c]) > tau;
+  for (int64_t i = 0; i < P; ++i) cand[i] = double(probs_.row(i)[c]) > tau;
   std::vector<int64_t> out;
-  const int32_t* L = links_.data();
   if (rule == IdentifyRule::kTwoRing) {
     // i is kept if some linked j is a candidate that itself links to a candidate k != i.
     for (int64_t i = 0; i < P; ++i) {
       if (!cand[i]) continue;
       bool keep = false;
       for (int a = 0; a < kOctants && !keep; ++a) {
-        const int32_t j = L[size_t(i) * kOctants + a];
+        const int32_t j = links_.row(i)[a];
         if (j < 0 || !cand[j]) continue;
         for (int b = 0; b < kOctants && !keep; ++b) {
-          const int32_t k = L[size_t(j) * kOctants + b];
+          const int32_t k = links_.row(j)[b];
           keep = k >= 0 && k != i && cand[k];
         }
       }
@@ -357,7 +431,7 @@ std::vector<int64_t> PointMap::identify(int c, double tau, IdentifyRule rule) co
   } else {
     // The public release: more than 4 of the 8 linked points share the point's argmax label.
     auto argmax = [&](int64_t i) {
-      const float* p = &probs_[size_t(i) * M_];
+      const float* p = probs_.row(i);
       return int(std::max_element(p, p + M_) - p);
     };
     for (int64_t i = 0; i < P; ++i) {
@@ -365,7 +439,7 @@ std::vector<int64_t> PointMap::identify(int c, double tau, IdentifyRule rule) co
       const int label = argmax(i);
       int agree = 0;
       for (int a = 0; a < kOctants; ++a) {
-        const int32_t j = L[size_t(i) * kOctants + a];
+        const int32_t j = links_.row(i)[a];
         agree += j >= 0 && argmax(j) == label;
       }
       if (agree > 4) out.push_back(i);
@@ -379,45 +453,52 @@ void PointMap::sample(int64_t k, uint64_t seed, float* out) {
   refresh_consistency();
   const int64_t P = size();
   const int W = 3 + M_ + 1;
-  std::memset(out, 0, sizeof(float) * size_t(k) * W);
-  auto write = [&](int64_t row, int64_t i) {
-    float* o = out + size_t(row) * W;
-    o[0] = x_[i];
-    o[1] = y_[i];
-    o[2] = z_[i];
-    std::memcpy(o + 3, &probs_[size_t(i) * M_], sizeof(float) * M_);
-    o[3 + M_] = consistency_[i];
-  };
+  std::vector<int32_t> idx;
   if (P <= k) {
-    for (int64_t i = 0; i < P; ++i) write(i, i);
-    return;
+    idx.resize(P);
+    for (int64_t i = 0; i < P; ++i) idx[i] = int32_t(i);
+  } else {
+    // Floyd's algorithm: k distinct indices, uniform over all k-subsets, in k draws; a bitmap
+    // keeps membership and yields the indices in ascending order.
+    SplitMix64 rng{seed};
+    std::vector<uint64_t> bits((P + 63) / 64, 0);
+    for (int64_t j = P - k; j < P; ++j) {
+      int64_t t = static_cast<int64_t>(rng.below(uint64_t(j) + 1));
+      if (bits[t >> 6] >> (t & 63) & 1) t = j;
+      bits[t >> 6] |= uint64_t(1) << (t & 63);
+    }
+    idx.reserve(k);
+    for (size_t w = 0; w < bits.size(); ++w)
+      for (uint64_t b = bits[w]; b; b &= b - 1) idx.push_back(int32_t(w * 64 + __builtin_ctzll(b)));
   }
-  // Floyd's algorithm: k distinct indices, uniform over all k-subsets, in O(k) draws; a bitmap
-  // keeps membership and yields the indices in ascending order.
-  SplitMix64 rng{seed};
-  std::vector<uint64_t> bits((P + 63) / 64, 0);
-  for (int64_t j = P - k; j < P; ++j) {
-    int64_t t = static_cast<int64_t>(rng.below(uint64_t(j) + 1));
-    if (bits[t >> 6] >> (t & 63) & 1) t = j;
-    bits[t >> 6] |= uint64_t(1) << (t & 63);
+  constexpr size_t kAhead = 8;
+  for (size_t r = 0; r < idx.size(); ++r) {
+    if (r + kAhead < idx.size()) {
+      __builtin_prefetch(probs_.row(idx[r + kAhead]));
+      __builtin_prefetch(probs_.row(idx[r + kAhead]) + 16);
+    }
+    float* o = out + r * W;
+    const int32_t i = idx[r];
+    std::memcpy(o, xyz_.row(i), sizeof(float) * 3);
+    std::memcpy(o + 3, probs_.row(i), sizeof(float) * M_);
+    o[3 + M_] = consistency_[i];
   }
-  int64_t row = 0;
-  for (size_t w = 0; w < bits.size(); ++w)
-    for (uint64_t b = bits[w]; b; b &= b - 1) write(row++, int64_t(w * 64 + __builtin_ctzll(b)));
+  std::memset(out + idx.size() * W, 0, sizeof(float) * (size_t(k) - idx.size()) * W);
 }
 
 size_t PointMap::nbytes() const {
-  return x_.capacity() * 3 * sizeof(float) + probs_.capacity() * sizeof(float) +
-         logp_.capacity() * sizeof(float) + links_.capacity() * sizeof(int32_t) +
-         consistency_.capacity() * sizeof(float) + flags_.capacity() +
-         (dirty_probs_.capacity() + dirty_links_.capacity()) * sizeof(int32_t) + grid_.nbytes() +
-         sizeof(*this);
+  return xyz_.nbytes() + probs_.nbytes() + logp_.nbytes() + links_.nbytes() + consistency_.nbytes() +
+         flags_.nbytes() + (dirty_probs_.capacity() + dirty_links_.capacity()) * sizeof(int32_t) +
+         grid_.nbytes() + sizeof(*this);
 }
 
 void PointMap::clear() {
   grid_.clear();
-  for (auto* v : {&x_, &y_, &z_, &probs_, &logp_, &consistency_}) v->clear();
+  xyz_.clear();
+  probs_.clear();
+  logp_.clear();
   links_.clear();
+  consistency_.clear();
   flags_.clear();
   dirty_probs_.clear();
   dirty_links_.clear();

@@ -27,6 +27,7 @@
 #include <vector>
 
 #include "block_grid.hpp"
+#include "paged.hpp"
 
 namespace navfusion {
 
@@ -65,7 +66,7 @@ class PointMap {
   explicit PointMap(const PointMapConfig& config);
 
   const PointMapConfig& config() const { return cfg_; }
-  int64_t size() const { return static_cast<int64_t>(x_.size()); }
+  int64_t size() const { return static_cast<int64_t>(xyz_.size()); }
 
   // Fuses n observations. points: n*3 floats (xyz, metres); probs: n*M floats (>= 0, rows with
   // a positive sum). Validates everything before changing anything.
@@ -106,15 +107,16 @@ class PointMap {
 
   PointMapConfig cfg_;
   int M_;
-  float merge2_, link_lo2_, link_hi2_;
+  float merge2_, link_lo2_, link_hi2_;  // squared radii, float32
   BlockGrid grid_;
-  std::vector<float> x_, y_, z_;
-  std::vector<float> probs_;       // P*M, rows sum to 1
-  std::vector<float> logp_;        // P*M, log(probs + 1e-6), valid for points not prob-dirty
-  std::vector<int32_t> links_;     // P*8, -1 = no link
-  std::vector<float> consistency_; // P, valid for points not dirty
-  std::vector<uint8_t> flags_;     // bit 0: probs changed, bit 1: links changed
+  RowStore<float> xyz_;          // P rows of 3
+  RowStore<float> probs_;        // P rows of M, each sums to 1
+  RowStore<float> logp_;         // P rows of M: log(probs + 1e-6), valid unless probs-dirty
+  RowStore<int32_t> links_;      // P rows of 8, -1 = no link
+  RowStore<float> consistency_;  // valid unless dirty
+  RowStore<uint8_t> flags_;      // bit 0: probs changed, bit 1: links changed
   std::vector<int32_t> dirty_probs_, dirty_links_;
+  std::vector<int32_t> stale_;  // scratch of refresh_consistency
 };
 
 }  // namespace navfusion

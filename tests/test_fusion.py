@@ -339,6 +339,6 @@ def test_export_ply(tmp_path):
 
 def test_nbytes_grows_and_is_small_per_point():
     m = PointMap(21)
-    pts = stream("surface", 11, 20000)
+    pts = stream("surface", 11, 20000) * np.float32(4.0)  # 4 m x 4 m of wall and floor
     m.integrate(pts, random_probs(np.random.default_rng(11), len(pts), m=21))
     assert 0 < m.nbytes / len(m) < 400

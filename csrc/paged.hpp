@@ -1,0 +1,58 @@
+// RowStore: fixed-width rows in pages of 2^kLogRows rows that never move once allocated.
+//
+// Growing never copies (unlike std::vector), so appending a point costs no memmove and the
+// memory held is the rows in use plus at most one partly filled page.
+#pragma once
+
+#include <cstddef>
+#include <cstring>
+#include <memory>
+#include <vector>
+
+namespace navfusion {
+
+template <class T, int kLogRows = 10>
+class RowStore {
+ public:
+  static constexpr size_t kRows = size_t(1) << kLogRows;
+  static constexpr size_t kMask = kRows - 1;
+
+  explicit RowStore(int width = 1) : width_(width) {}
+
+  int width() const { return width_; }
+  size_t size() const { return size_; }
+
+  T* row(size_t i) { return pages_[i >> kLogRows].get() + (i & kMask) * width_; }
+  const T* row(size_t i) const { return pages_[i >> kLogRows].get() + (i & kMask) * width_; }
+  T& operator[](size_t i) { return *row(i); }
+  const T& operator[](size_t i) const { return *row(i); }
+
+  // Appends one row (contents uninitialised) and returns it.
+  T* push_row() {
+    if ((size_ >> kLogRows) == pages_.size()) pages_.emplace_back(new T[kRows * width_]);
+    return row(size_++);
+  }
+
+  // Copies rows [0, size) into out (size * width values).
+  void copy_to(T* out) const {
+    for (size_t p = 0, done = 0; done < size_; ++p) {
+      const size_t n = (size_ - done < kRows ? size_ - done : kRows);
+      std::memcpy(out + done * width_, pages_[p].get(), n * width_ * sizeof(T));
+      done += n;
+    }
+  }
+
+  void clear() {
+    pages_.clear();
+    size_ = 0;
+  }
+
+  size_t nbytes() const { return pages_.size() * kRows * width_ * sizeof(T) + pages_.capacity() * sizeof(void*); }
+
+ private:
+  int width_;
+  size_t size_ = 0;
+  std::vector<std::unique_ptr<T[]>> pages_;
+};
+
+}  // namespace navfusion
