@@ -16,12 +16,15 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <limits>
 #include <vector>
 
 #include "paged.hpp"
 
 namespace navfusion {
 
+// Unused slots hold +inf coordinates, so a query may scan all slots without branching on
+// `count` (the distance to an unused slot is +inf).
 struct alignas(64) Chunk {
   static constexpr int kCapacity = 3;
   float x[kCapacity];
@@ -66,6 +69,11 @@ class BlockGrid {
       // A full (or missing) head chunk gets a fresh chunk in front of it.
       const int32_t c = static_cast<int32_t>(chunks_.size());
       Chunk& fresh = *chunks_.push_row();
+      const float inf = std::numeric_limits<float>::infinity();
+      std::fill(fresh.x, fresh.x + Chunk::kCapacity, inf);
+      std::fill(fresh.y, fresh.y + Chunk::kCapacity, inf);
+      std::fill(fresh.z, fresh.z + Chunk::kCapacity, inf);
+      std::fill(fresh.id, fresh.id + Chunk::kCapacity, -1);
       fresh.count = 0;
       fresh.next = head;
       head = c;
@@ -84,13 +92,17 @@ class BlockGrid {
   void for_each_in_radius(float px, float py, float pz, double r, Fn&& fn) const {
     const double r2 = (r + kEps) * (r + kEps);
     auto limit = [r2] { return r2; };
-    visit(px, py, pz, r, limit, fn);
+    auto per_chunk = [&fn](const Chunk& ch) {
+      for (int s = 0; s < ch.count; ++s) fn(ch.id[s], ch.x[s], ch.y[s], ch.z[s]);
+    };
+    visit(px, py, pz, r, limit, per_chunk);
   }
 
-  // Like for_each_in_radius, but visits the point's own block first and then skips every block
-  // farther than sqrt(limit2()) — for nearest-neighbour queries whose bound shrinks as they go.
+  // Calls fn(chunk) for the chunks of the point's own block first, then of the other blocks
+  // within r whose gap to p is within sqrt(limit2()) — for nearest-neighbour queries whose
+  // bound shrinks as they go. fn sees whole chunks (unused slots at +inf).
   template <class Limit, class Fn>
-  void for_each_nearest_first(float px, float py, float pz, double r, Limit&& limit2, Fn&& fn) const {
+  void for_each_chunk_nearest_first(float px, float py, float pz, double r, Limit&& limit2, Fn&& fn) const {
     const int64_t bx = block_of(px), by = block_of(py), bz = block_of(pz);
     const int32_t brick = find_brick(pack(bx >> kBrickBits, by >> kBrickBits, bz >> kBrickBits));
     const int32_t own = brick < 0 ? -1 : bricks_.row(brick)[local_index(bx, by, bz)];
@@ -141,10 +153,7 @@ class BlockGrid {
 
   template <class Fn>
   void scan_chain(int32_t c, Fn& fn) const {
-    for (; c >= 0; c = chunks_[c].next) {
-      const Chunk& ch = chunks_[c];
-      for (int s = 0; s < ch.count; ++s) fn(ch.id[s], ch.x[s], ch.y[s], ch.z[s]);
-    }
+    for (; c >= 0; c = chunks_[c].next) fn(chunks_[c]);
   }
 
   // Visits the chains of all blocks within r of p whose gap to p is within limit2(), except

@@ -169,13 +169,16 @@ void PointMap::validate(const float* points, const float* probs, int64_t n) cons
 int32_t PointMap::nearest_within_merge(float px, float py, float pz) const {
   int32_t best = -1;
   float best_d2 = merge2_;  // strictly closer than the merge radius
-  grid_.for_each_nearest_first(
-      px, py, pz, cfg_.merge_radius, [&] { return double(best_d2); },
-      [&](int32_t j, float qx, float qy, float qz) {
-        const float d2 = dist2(px, py, pz, qx, qy, qz);
-        if (d2 < best_d2 || (d2 == best_d2 && best >= 0 && j < best)) {
-          best_d2 = d2;
-          best = j;
+  // Branch-free over the slots of a chunk (unused slots are at +inf): the comparisons are
+  // unpredictable, selects are not.
+  grid_.for_each_chunk_nearest_first(
+      px, py, pz, cfg_.merge_radius, [&] { return double(best_d2); }, [&](const Chunk& ch) {
+        for (int s = 0; s < Chunk::kCapacity; ++s) {
+          const float d2 = dist2(px, py, pz, ch.x[s], ch.y[s], ch.z[s]);
+          const int32_t j = ch.id[s];
+          const bool better = (d2 < best_d2) | ((d2 == best_d2) & (best >= 0) & (j < best));
+          best_d2 = better ? d2 : best_d2;
+          best = better ? j : best;
         }
       });
   return best;
