@@ -138,10 +138,13 @@ class FaceTables:
 
 def checker_tone(x: np.ndarray, y: np.ndarray, z: np.ndarray) -> np.ndarray:
     """(N,) int32 0/1 tone of the world-space checker at points (x, y, z) (each (N,) metres)."""
-    s = _CHECKER_CELLS_PER_M
-    c = _CHECKER_SHIFT
-    return (np.floor(x * s + c).astype(np.int32) + np.floor(y * s + c).astype(np.int32)
-            + np.floor(z * s + c).astype(np.int32)) & 1
+    s = np.float32(_CHECKER_CELLS_PER_M)
+    c = np.float32(_CHECKER_SHIFT)
+    # Sum the floors as floats and cast once: cheaper than three integer casts.
+    total = np.floor(x * s + c)
+    total += np.floor(y * s + c)
+    total += np.floor(z * s + c)
+    return total.astype(np.int32) & 1
 
 
 class FaceIdRenderer(ABC):
@@ -187,7 +190,7 @@ class FaceIdRenderer(ABC):
         if depth is None:
             numerator = (t.plane_offset - t.normals @ origin).astype(np.float32).take(prim)
             depth = np.where(hit, numerator / np.where(hit, n_dot_d, np.float32(1.0)), np.float32(0.0))
-        depth = depth.astype(np.float32)
+        depth = depth.astype(np.float32, copy=False)
         cos_incidence = np.abs(n_dot_d) * self._inv_ray_length
 
         ox, oy, oz = (float(v) for v in origin)
