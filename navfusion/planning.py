@@ -222,10 +222,20 @@ class FMMPlanner:
             return self._emit(TURN_LEFT, agent, heading, False, True, math.inf, replanned,
                               collided, None)
 
-        h, w = plan.shape
-        self.path_cells = np.stack([path // w + plan.r0, path % w + plan.c0], axis=1)
         distance = float(plan.dist.flat[path[0]])
         arrived = distance <= (self._tol_cells if plan.fallback else 0.0)
+        if arrived and plan.fallback and self._marks:
+            # Stuck short of the goal: the collision marks may be what walls it off (they
+            # only guess where the obstacle was), so forget them and plan once more.
+            self._marks = []
+            self._marks_version += 1
+            self._plan = plan = self._make_plan(trav, goals, ai)
+            replanned = True
+            path = self._trace(plan, ai)
+            distance = float(plan.dist.flat[path[0]])
+            arrived = distance <= (self._tol_cells if plan.fallback else 0.0)
+        h, w = plan.shape
+        self.path_cells = np.stack([path // w + plan.r0, path % w + plan.c0], axis=1)
         distance_m = distance * self.cell_size_m
         if arrived:
             reached = not plan.fallback
