@@ -156,6 +156,7 @@ class RoomFurnisher:
                 if side is not None:
                     return None
                 continue
+            depth = size[1] if horizontal else size[0]
             if end == "min":
                 pos = a0 + gap + length / 2
             elif end == "max":
@@ -163,7 +164,11 @@ class RoomFurnisher:
             elif along is not None:
                 pos = along
             else:
-                pos = self.rng.uniform(a0 + gap + length / 2, a1 - gap - length / 2)
+                pos = self._free_along(s, length, depth, gap, b[0, 2], b[1, 2])
+                if pos is None:
+                    if side is not None:
+                        return None
+                    continue
             lo = pos - length / 2
             if s == "north":
                 xy = (lo, iy1 - gap - size[1])
@@ -178,11 +183,49 @@ class RoomFurnisher:
                 return iid
         return None
 
+    def _free_along(self, s, length, depth, gap, z0, z1) -> float | None:
+        """A random centre position along wall `s` for an object of `length` x `depth` (m)
+        spanning heights z0..z1 that clears the doorway zones and the objects already there."""
+        ix0, iy0, ix1, iy1 = self.inner
+        horizontal = s in ("north", "south")
+        a0, a1 = (ix0, ix1) if horizontal else (iy0, iy1)
+        if s == "north":
+            band = (iy1 - gap - depth, iy1)
+        elif s == "south":
+            band = (iy0, iy0 + gap + depth)
+        elif s == "east":
+            band = (ix1 - gap - depth, ix1)
+        else:
+            band = (ix0, ix0 + gap + depth)
+        blocked = []
+        for kx0, ky0, kx1, ky1 in self.keepout:
+            p0, p1, q0, q1 = (ky0, ky1, kx0, kx1) if horizontal else (kx0, kx1, ky0, ky1)
+            if p0 < band[1] and band[0] < p1:
+                blocked.append((q0, q1))
+        for i in self.ids:
+            o = self.scene.objects[i].bounds
+            p0, p1, q0, q1 = (o[0, 1], o[1, 1], o[0, 0], o[1, 0]) if horizontal else (o[0, 0], o[1, 0], o[0, 1], o[1, 1])
+            if p0 < band[1] + 0.01 and band[0] - 0.01 < p1 and o[0, 2] < z1 and z0 < o[1, 2]:
+                blocked.append((q0 - 0.01, q1 + 0.01))
+        lo, hi = a0 + gap + length / 2, a1 - gap - length / 2
+        if lo > hi:
+            return None
+        intervals = [(lo, hi)]
+        for q0, q1 in blocked:  # centres within length / 2 of a blocked span are out
+            c0, c1 = q0 - length / 2, q1 + length / 2
+            intervals = [piece for a, b in intervals for piece in ((a, min(b, c0)), (max(a, c1), b)) if piece[1] > piece[0]]
+        if not intervals:
+            return None
+        widths = np.array([b - a for a, b in intervals])
+        k = int(self.rng.choice(len(intervals), p=widths / widths.sum()))
+        return float(self.rng.uniform(*intervals[k]))
+
     def corner(self, model, tries=8, right_to_wall: bool = False) -> int | None:
         """Into a corner; right_to_wall puts the model's local +x side against the side wall."""
-        for _ in range(tries):
-            s = ("north", "south", "east", "west")[int(self.rng.integers(4))]
-            end = ("max" if s in ("north", "west") else "min") if right_to_wall else ("min", "max")[int(self.rng.integers(2))]
+        options = [(s, e) for s in ("north", "south", "east", "west") for e in ("min", "max")
+                   if not right_to_wall or e == ("max" if s in ("north", "west") else "min")]
+        for k in self.rng.permutation(len(options))[:tries]:
+            s, end = options[k]
             iid = self.wall(model, side=s, end=end, gap=0.01, tries=1)
             if iid is not None:
                 return iid
@@ -300,14 +343,18 @@ def _pictures(f, lo, hi):
 
 def _bedroom(f):
     short = min(f.width, f.depth)
-    bed_w = float(f.rng.choice([0.95, 1.4, 1.6, 1.8] if short > 3.2 else [0.95, 1.4]))
+    widths = [float(f.rng.choice([0.95, 1.4, 1.6, 1.8] if short > 3.2 else [0.95, 1.4])), 0.95]
     bed = None
-    for _ in range(6):
-        s = ("north", "south", "east", "west")[int(f.rng.integers(4))]
-        axis_len = f.width if s in ("north", "south") else f.depth
-        bed = f.wall(_obj(f, "bed", width=bed_w), side=s, along=None if _chance(f, 0.3) else
-                     ((f.inner[0] + f.inner[2]) / 2 if s in ("north", "south") else (f.inner[1] + f.inner[3]) / 2)
-                     + f.rng.uniform(-0.15, 0.15) * axis_len, tries=1)
+    for bed_w in widths:  # headboard against a wall, centred on it if possible
+        model = _obj(f, "bed", width=bed_w)
+        for k in f.rng.permutation(4):
+            s = ("north", "south", "east", "west")[k]
+            centre = (f.inner[0] + f.inner[2]) / 2 if s in ("north", "south") else (f.inner[1] + f.inner[3]) / 2
+            bed = f.wall(model, side=s, along=centre + f.rng.uniform(-0.3, 0.3), tries=1)
+            if bed is not None:
+                break
+        if bed is None:
+            bed = f.wall(model, tries=8)
         if bed is not None:
             break
     if bed is not None:
@@ -339,6 +386,11 @@ def _bedroom(f):
 
 
 def _bathroom(f):
+    tub = None  # the big fixtures first, into corners, while the walls are free
+    if _chance(f, 0.6):
+        tub = f.corner(_obj(f, "bathtub", length=min(1.75, max(f.width, f.depth) - 0.1)))
+    if tub is None or _chance(f, 0.35):
+        f.corner(_obj(f, "shower", ceiling_height=f.ceiling), right_to_wall=True)
     f.wall(_obj(f, "toilet"))
     if _chance(f, 0.4):
         vanity = f.wall(_obj(f, "cabinet", height=f.rng.uniform(0.75, 0.85), depth=0.5, width=f.rng.uniform(0.6, 1.0)))
@@ -348,11 +400,6 @@ def _bathroom(f):
                 f.on(_obj(f, "towel", folded=True), vanity)
     else:
         f.wall(_obj(f, "sink"))
-    tub = None
-    if _chance(f, 0.6):
-        tub = f.corner(_obj(f, "bathtub", length=min(1.75, max(f.width, f.depth) - 0.1)))
-    if tub is None or _chance(f, 0.3):
-        f.corner(_obj(f, "shower", ceiling_height=f.ceiling), right_to_wall=True)
     for _ in range(int(f.rng.integers(1, 3))):
         f.wall(_obj(f, "towel"), gap=0.003)
     if _chance(f, 0.3):

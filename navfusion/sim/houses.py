@@ -400,7 +400,10 @@ def _structure(rng, cfg, rects, types, doors, H):
         x0, y0, x1, y1 = r
         quad = np.array([[x0, y0, 0.0], [x1, y0, 0.0], [x1, y1, 0.0], [x0, y1, 0.0]])
         parts.append((quad, np.array([[0, 1, 2], [0, 2, 3]], np.int32), np.tile(col, (2, 1))))
-        parts.append((quad + (0, 0, H), np.array([[0, 2, 1], [0, 3, 2]], np.int32), np.tile(CEILING, (2, 1))))
+        # The ceiling stops at the inner wall faces so that nothing is coplanar with a wall's
+        # top face: the navgrid's inside test reads the first face above a point.
+        ceil = quad * (1, 1, 0) + (0, 0, H) + np.array([[t, t, 0], [-t, t, 0], [-t, -t, 0], [t, -t, 0]]) / 2
+        parts.append((ceil, np.array([[0, 2, 1], [0, 3, 2]], np.int32), np.tile(CEILING, (2, 1))))
 
     def room_at(p):
         for k, (x0, y0, x1, y1) in enumerate(rects):

@@ -6,9 +6,11 @@ agent) is farther than `agent_radius` (horizontally) from that centre.
 
 How it is computed, exactly and conservatively: every triangle in the height band is tested
 against the prism "cell square x band" of every cell under its bounding box with a
-separating-axis test (see `rasterize_band`); cells it touches are *occupied*. A cell is then
-blocked if any occupied cell's square comes within agent_radius of its centre (a dilation with the exact "point to square" kernel), so no navigable centre is
-within agent_radius of geometry. Only the largest 4-connected navigable component is kept
+separating-axis test (see `rasterize_band`); cells it touches are *occupied*, and so are cells
+whose centre lies inside a closed volume at mid-band height (`solid_cells`). A cell is then
+blocked if any occupied cell's square comes within agent_radius of its centre (a dilation
+with the exact "point to square" kernel), so no navigable centre is within agent_radius of
+geometry. Only the largest 4-connected navigable component is kept
 (pockets behind furniture cannot be reached from anywhere else), so any two navigable cells
 are connected.
 
@@ -224,6 +226,34 @@ def rasterize_floor(tris: np.ndarray, origin, cell_size: float, shape) -> np.nda
     return out
 
 
+def solid_cells(tris: np.ndarray, origin, cell_size: float, shape, z: float) -> np.ndarray:
+    """(R, C) int64: for each cell, the index of the triangle that encloses its centre at
+    height z (the first triangle straight above, hit from its back, i.e. from inside a closed
+    volume), or -1. Catches the inside of tall closed objects and walls whose faces are all
+    far from the cell (surfaces alone leave them hollow). Embree ray casting."""
+    from embreex import rtcore_scene
+    from embreex.mesh_construction import TriangleMesh
+
+    R, C = shape
+    out = np.full(shape, -1, dtype=np.int64)
+    if len(tris) == 0:
+        return out
+    scene = rtcore_scene.EmbreeScene()
+    TriangleMesh(scene=scene, vertices=tris.reshape(-1, 3).astype(np.float32),
+                 indices=np.arange(3 * len(tris), dtype=np.int32).reshape(-1, 3))
+    rr, cc = np.mgrid[0:R, 0:C]
+    origins = np.stack([origin[0] + (cc.ravel() + 0.5) * cell_size, origin[1] + (rr.ravel() + 0.5) * cell_size,
+                        np.full(R * C, z)], axis=1).astype(np.float32)
+    directions = np.zeros_like(origins)
+    directions[:, 2] = 1.0
+    prim = np.asarray(scene.run(origins, directions)).astype(np.int64)
+    normal_z = np.cross(tris[:, 1] - tris[:, 0], tris[:, 2] - tris[:, 0])[:, 2]
+    inside = prim >= 0
+    inside[inside] = normal_z[prim[inside]] > 0
+    out.ravel()[inside] = prim[inside]
+    return out
+
+
 def inflation_kernel(radius: float, cell_size: float) -> np.ndarray:
     """(2k+1, 2k+1) uint8: offsets whose cell square comes within `radius` of a cell centre."""
     k = int(np.ceil(radius / cell_size + 0.5))
@@ -278,7 +308,10 @@ def build_navgrid(house, agent_radius: float = 0.18, agent_height: float = 0.88,
     is_structure = np.asarray(house.face_instance) < 0
     occupied = rasterize_band(tris[~is_structure], origin, cell_size, shape, min_height, agent_height)
     structure = rasterize_band(tris[is_structure], origin, cell_size, shape, min_height, agent_height)
-    occupied |= structure
+    enclosing = solid_cells(tris, origin, cell_size, shape, 0.5 * (min_height + agent_height))
+    inside = enclosing >= 0
+    structure[inside] |= is_structure[enclosing[inside]]
+    occupied |= structure | inside
     normal_z = np.cross(tris[:, 1] - tris[:, 0], tris[:, 2] - tris[:, 0])[:, 2]
     flat_low = (tris[:, :, 2].max(axis=1) < min_height) & (normal_z > 0)
     floor = rasterize_floor(tris[flat_low], origin, cell_size, shape)
