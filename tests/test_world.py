@@ -268,3 +268,15 @@ def test_properties_need_an_episode():
         w.reset(seed=-2)
     with pytest.raises(TypeError, match="WorldConfig"):
         ObjectNavWorld({"width": 64})
+
+
+def test_motion_lookup_agrees_with_the_navgrid(world):
+    world.reset(seed=0)
+    grid, motion = world.grid, world._cache.motion
+    rng = np.random.default_rng(0)
+    lo = grid.origin - 0.3
+    hi = grid.origin + np.array(grid.shape[::-1]) * grid.cell_size + 0.3
+    points = rng.uniform(lo, hi, size=(3000, 2))
+    expected = grid.is_navigable(points)
+    assert expected.any() and not expected.all()
+    np.testing.assert_array_equal([motion.is_free(x, y) for x, y in points], expected)

@@ -142,8 +142,8 @@ class MotionResult:
 class AgentMotion:
     """Moves the agent on a NavGrid.
 
-    grid: any object with `is_navigable(xy)`, xy (N, 2) float metres -> (N,) bool, and
-    `cell_size` (metres). forward_m, turn_deg: the action sizes (Habitat: 0.25 m, 30°).
+    grid: a NavGrid (or any object with its `navigable` (R, C) bool, `origin` (2,) metres and
+    `cell_size` metres, same conventions). forward_m, turn_deg: the action sizes (Habitat: 0.25 m, 30°).
     sliding: slide along walls on collision (Habitat) rather than stop. actuation_noise: the
     noise multiplier, 0 = exact motion. controller: "ilqr" (Habitat's default) or
     "proportional".
@@ -162,6 +162,10 @@ class AgentMotion:
         if not (math.isfinite(cell) and cell > 0):
             raise ValueError(f"grid.cell_size must be positive, got {cell}")
         self.grid = grid
+        self._navigable = np.asarray(grid.navigable, dtype=bool)
+        self._rows, self._cols = self._navigable.shape
+        self._origin_x, self._origin_y = (float(v) for v in grid.origin)
+        self._cell = cell
         self.forward_m = float(forward_m)
         self.turn_rad = math.radians(turn_deg)
         self.sliding = bool(sliding)
@@ -203,35 +207,50 @@ class AgentMotion:
         xy, collided = self.sweep(pose[:2], move)
         return np.array([xy[0], xy[1], wrap_angle(pose[2] + delta[2])]), collided
 
+    def is_free(self, x: float, y: float) -> bool:
+        """Whether world point (x, y) lies in a navigable cell (False outside the grid).
+
+        Scalar lookup with the NavGrid convention (row from y, column from x, `origin` the
+        corner of cell (0, 0)): a sweep makes a handful of these per step, for which numpy's
+        per-call overhead would cost more than the lookups."""
+        col = math.floor((x - self._origin_x) / self._cell)
+        row = math.floor((y - self._origin_y) / self._cell)
+        return 0 <= row < self._rows and 0 <= col < self._cols and bool(self._navigable[row, col])
+
     def sweep(self, start: np.ndarray, move: np.ndarray) -> tuple[np.ndarray, bool]:
         """Move from `start` ((2,) metres) by `move` ((2,) metres) without leaving navigable
         cells. Returns the reached (2,) position and whether the move was blocked."""
-        length = math.hypot(move[0], move[1])
+        mx, my = float(move[0]), float(move[1])
+        x, y = float(start[0]), float(start[1])
+        length = math.hypot(mx, my)
         if length == 0.0:
-            return start.copy(), False
+            return np.array([x, y]), False
         n = max(1, math.ceil(length / self._max_substep))
-        fractions = np.arange(1, n + 1, dtype=np.float64)[:, None] / n
-        points = start[None, :] + fractions * move[None, :]
-        free = np.asarray(self.grid.is_navigable(points), dtype=bool)
-        if free.all():
-            return points[-1].copy(), False
-        first_blocked = int(np.argmin(free))
-        position = points[first_blocked - 1].copy() if first_blocked > 0 else start.copy()
-        if not self.sliding:
-            return position, True
-        # Slide: per remaining sub-step, keep the full step where free, else the larger
-        # axis component that is free (the component along the wall), else stay.
-        sub = move / n
-        order = (0, 1) if abs(sub[0]) >= abs(sub[1]) else (1, 0)
-        for _ in range(n - first_blocked):
-            candidates = [position + sub]
-            for axis in order:
-                if sub[axis] != 0.0:
-                    step = np.zeros(2)
-                    step[axis] = sub[axis]
-                    candidates.append(position + step)
-            ok = np.asarray(self.grid.is_navigable(np.array(candidates)), dtype=bool)
-            if not ok.any():
-                break
-            position = candidates[int(np.argmax(ok))]
-        return position, True
+        sx, sy = mx / n, my / n
+        collided = False
+        for k in range(1, n + 1):
+            if not collided:
+                # Positions from the start, not accumulated, so a free move ends exactly
+                # at start + move.
+                nx, ny = float(start[0]) + mx * k / n, float(start[1]) + my * k / n
+                if self.is_free(nx, ny):
+                    x, y = nx, ny
+                    continue
+                collided = True
+                if not self.sliding:
+                    break
+            # Sliding: keep the full sub-step where free, else its larger axis component that
+            # is free (the component along the wall; grid walls are axis-aligned), else stay.
+            if self.is_free(x + sx, y + sy):
+                x, y = x + sx, y + sy
+            elif abs(sx) >= abs(sy):
+                if sx != 0.0 and self.is_free(x + sx, y):
+                    x += sx
+                elif sy != 0.0 and self.is_free(x, y + sy):
+                    y += sy
+            else:
+                if self.is_free(x, y + sy):
+                    y += sy
+                elif sx != 0.0 and self.is_free(x + sx, y):
+                    x += sx
+        return np.array([x, y]), collided
