@@ -280,3 +280,35 @@ def test_motion_lookup_agrees_with_the_navgrid(world):
     expected = grid.is_navigable(points)
     assert expected.any() and not expected.all()
     np.testing.assert_array_equal([motion.is_free(x, y) for x, y in points], expected)
+
+
+def test_given_episodes_are_played_in_order(world):
+    world.reset(seed=0)
+    first = world.episode
+    world.reset(seed=1)
+    second = world.episode
+    w = ObjectNavWorld(WorldConfig(**SMALL), episodes=[second, first])
+    w.reset()
+    assert w.episode == second
+    w.reset()
+    assert w.episode == first
+    assert w.reset(seed=2) is not None and w.episode == second  # entry 2 = episodes[0]
+    other = dataclasses.replace(first, category_set="gibson6")
+    with pytest.raises(ValueError, match="category set 'gibson6'"):
+        ObjectNavWorld(WorldConfig(**SMALL), episodes=[other])
+    with pytest.raises(ValueError, match="category set"):
+        w.reset(episode=other)
+    with pytest.raises(ValueError, match="not both"):
+        w.reset(seed=0, episode=first)
+    w.close()
+
+
+def test_noisy_predictor_world():
+    oracle = ObjectNavWorld(WorldConfig(**SMALL))
+    noisy = ObjectNavWorld(WorldConfig(**dict(SMALL, predictor="noisy")))
+    a, b = oracle.reset(seed=0), noisy.reset(seed=0)
+    np.testing.assert_allclose(b["semantic"].sum(-1), 1.0, atol=1e-4)
+    assert not np.array_equal(a["semantic"], b["semantic"])
+    np.testing.assert_array_equal(b["semantic"], noisy.reset(seed=0)["semantic"])  # seeded
+    oracle.close()
+    noisy.close()

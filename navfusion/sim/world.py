@@ -185,6 +185,8 @@ class ObjectNavWorld:
         self.category_set = get_category_set(config.category_set)
         self.intrinsics = Intrinsics.from_hfov(config.width, config.height, config.hfov_deg)
         self._episode_list = list(episodes) if episodes is not None else None
+        for e in self._episode_list or ():
+            self._check_episode(e)
         self._house_offset, self._house_stride = int(house_offset), int(house_stride)
         self._depth_noise = make_depth_noise(config.depth_noise, config.depth_noise_level,
                                              config.min_depth, config.max_depth)
@@ -228,6 +230,8 @@ class ObjectNavWorld:
         next schedule entry. Returns the first observation."""
         if seed is not None and episode is not None:
             raise ValueError("give reset() a seed or an episode, not both")
+        if episode is not None:
+            self._check_episode(episode)
         if seed is not None:
             if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
                 raise ValueError(f"reset seed must be a non-negative int (a schedule entry), got {seed!r}")
@@ -257,6 +261,14 @@ class ObjectNavWorld:
         self._done = False
         self._obs = self._observe()
         return self._obs
+
+    def _check_episode(self, episode) -> None:
+        if episode.category_set != self.category_set.name:
+            raise ValueError(f"episode {episode.episode_id!r} targets category set {episode.category_set!r}, "
+                             f"but the world uses {self.category_set.name!r}")
+        if not 0 <= int(episode.target_category) < self.category_set.num_categories:
+            raise ValueError(f"episode {episode.episode_id!r} has target_category {episode.target_category}, "
+                             f"expected 0..{self.category_set.num_categories - 1}")
 
     def step(self, action) -> tuple[dict, bool, dict]:
         """Apply one action. Returns (obs, done, info); info has "collided" and, when the
