@@ -226,8 +226,8 @@ class ObjectNavWorld:
 
     # ------------------------------------------------------------------ episode
     def reset(self, seed: int | None = None, episode=None) -> dict:
-        """Start an episode: schedule entry `seed` (an int >= 0), the given `episode`, or the
-        next schedule entry. Returns the first observation."""
+        """Start an episode: schedule entry `seed` (an int >= 0), the given `episode` (outside
+        the schedule), or the next schedule entry. Returns the first observation."""
         if seed is not None and episode is not None:
             raise ValueError("give reset() a seed or an episode, not both")
         if episode is not None:
@@ -238,13 +238,13 @@ class ObjectNavWorld:
             k = int(seed)
         else:
             k = self._next_entry
-        if episode is not None:
+        if episode is not None:  # played outside the schedule, which stays where it is
             cache = self._house_cache(episode.house_seed)
         else:
             house_seed_, fixed, index = self._entry(k)
             cache = self._house_cache(house_seed_)
             episode = fixed if fixed is not None else cache.episodes[index % len(cache.episodes)]
-        self._next_entry = k + 1
+            self._next_entry = k + 1
         self._episode = episode
         # Streams keyed by the episode itself (however it was chosen), independent of each
         # other so that switching one noise on leaves the others unchanged.
