@@ -9,27 +9,30 @@ centres at integers, heading CCW from the +col axis towards the +row axis.
 
 Replanning rule. An FMM solve on a 240^2 crop costs ~10 ms, far more than the rest of a step,
 so the field is kept while it stays valid and is recomputed only when
-  - the goal cells change,
+  - the goal cells change (except when cells are only added within `goal_tolerance_m` of the
+    planned goal, as when an object is seen from more sides),
   - a cell on (or next to) the remaining path changed in the traversability map, or a
     collision mark was added or expired,
   - the agent left the crop, or reached a cell the field does not cover,
   - `replan_every` steps passed (if set).
 Since the 2D map only ever gains obstacles, distances can only grow; a path none of whose cells
 changed is then still a shortest path, so the rule loses nothing against replanning every step
-(which `replan=False` does, like the release).
+(which `replan=False` does, like the release). `stats["replan_reasons"]` counts the triggers.
 
 Goals. A goal is reached when the agent's cell lies within `goal_tolerance_m` (Euclidean) of a
 goal cell; the field is the geodesic distance to that approach region, which needs no goal cell
-to be traversable (object goals sit on obstacle cells). A goal that cannot be reached is
-replaced by the reachable cell nearest to it (`unreachable=True`). The planner returns STOP only
-for a reached goal with `stop_at_goal=True`; with nothing to do it turns left (looking around
-maps more).
+to be traversable (object goals sit on obstacle cells). A goal whose approach region cannot be
+reached is replaced by the reachable cell nearest to it (`unreachable=True`); standing there
+within `unreachable_tolerance_m` of a goal cell counts as reached. The planner returns STOP
+only for a reached goal with `stop_at_goal=True`; with nothing to do it turns left (looking
+around maps more).
 
-Collisions. A MOVE_FORWARD that moved the agent less than `collision_threshold_m` marks the
-cells just ahead as blocked (they may hold an obstacle the map does not show) and replans;
-after `untrap_after` blocked moves in a row the agent turns 90 degrees (alternating sides) and
-steps forward before planning again. The planner assumes each returned action was executed
-before the next call; call `reset` at the start of an episode.
+Collisions. A MOVE_FORWARD that moved the agent less than `collision_threshold_m` blocks the
+centre positions around the presumed contact point just ahead (an obstacle the map does not
+show) and replans; after `untrap_after` blocked moves in a row the agent turns 90 degrees
+(alternating sides) and steps forward before planning again. When the marks leave the agent
+no way towards the goal they are forgotten. The planner assumes each returned action was
+executed before the next call; call `reset` at the start of an episode.
 """
 from __future__ import annotations
 
@@ -51,7 +54,8 @@ class PlannerOutput:
     """One planner decision.
 
     action: STOP, MOVE_FORWARD, TURN_LEFT or TURN_RIGHT.
-    reached: the agent is within `goal_tolerance_m` of a goal cell.
+    reached: the agent is within `goal_tolerance_m` of a goal cell, or (the goal being
+        unreachable) as close as it can get and within `unreachable_tolerance_m` of one.
     unreachable: no goal cell's approach region can be reached (the agent heads for the
         reachable cell nearest to the goal), or the goal set is empty / off the map.
     distance_m: geodesic distance, metres, from the agent to the goal's approach region (or to
@@ -81,6 +85,7 @@ class _Plan:
     domain: np.ndarray      # (h, w) bool cells the field could use
     traversable: np.ndarray  # (h, w) bool the map's traversability when planned
     goals: np.ndarray       # (K, 2) int64 the goal cells planned for
+    goal_zone: np.ndarray   # (h, w) bool cells within the tolerance of those goal cells
     fallback: bool          # the goal is unreachable: the field leads to a stand-in cell
     step: int
     marks_version: int
@@ -103,6 +108,10 @@ class FMMPlanner:
     a collision (None: half a step). collision_memory_steps: how long a collision mark lasts
     (None: until `reset`). untrap_after: blocked forward moves in a row before the escape turn.
     agent_radius_m: the agent's radius, for the region a collision blocks.
+    unreachable_tolerance_m: when no cell within `goal_tolerance_m` of the goal can be
+    reached, standing at the reachable cell nearest to it counts as reached if that is within
+    this distance (Euclidean) of a goal cell: an object seen only on its far or top side, deep
+    in an obstacle blob, is still reached within the 1 m success radius.
     """
 
     def __init__(self, step_size_m: float = 0.25, turn_angle_deg: float = 30.0,
@@ -110,14 +119,15 @@ class FMMPlanner:
                  replan_every: int | None = None, crop_margin_m: float = 2.0,
                  collision_threshold_m: float | None = None,
                  collision_memory_steps: int | None = None, untrap_after: int = 3,
-                 agent_radius_m: float = 0.18):
+                 agent_radius_m: float = 0.18, unreachable_tolerance_m: float = 0.9):
         for name, value in (("step_size_m", step_size_m), ("turn_angle_deg", turn_angle_deg),
                             ("cell_size_m", cell_size_m)):
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be a positive finite number, got {value!r}")
         if not turn_angle_deg < 180:
             raise ValueError(f"turn_angle_deg must be below 180, got {turn_angle_deg!r}")
-        for name, value in (("goal_tolerance_m", goal_tolerance_m), ("crop_margin_m", crop_margin_m)):
+        for name, value in (("goal_tolerance_m", goal_tolerance_m), ("crop_margin_m", crop_margin_m),
+                            ("unreachable_tolerance_m", unreachable_tolerance_m)):
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
                 raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
         for name, value in (("replan_every", replan_every),
@@ -138,6 +148,7 @@ class FMMPlanner:
         self.turn_angle = math.radians(turn_angle_deg)
         self.cell_size_m = float(cell_size_m)
         self.goal_tolerance_m = float(goal_tolerance_m)
+        self.unreachable_tolerance_m = float(unreachable_tolerance_m)
         self.replan = bool(replan)
         self.replan_every = replan_every
         self.crop_margin_m = float(crop_margin_m)
@@ -162,7 +173,7 @@ class FMMPlanner:
         self._last_distance = math.inf
         self.path_cells = np.zeros((0, 2), dtype=np.int64)
         self.stats = {"steps": 0, "replans": 0, "fmm_solves": 0, "fmm_seconds": 0.0,
-                      "collisions": 0, "untraps": 0}
+                      "collisions": 0, "untraps": 0, "replan_reasons": {}}
 
     # ------------------------------------------------------------------- act
     def act(self, traversable: np.ndarray, agent_cell, agent_heading: float, goal_cells,
@@ -209,36 +220,40 @@ class FMMPlanner:
             return self._emit(TURN_LEFT, agent, heading, False, True, math.inf, False, collided, None)
 
         replanned = False
-        if self._needs_replan(trav, goals, ai):
-            self._plan = self._make_plan(trav, goals, ai)
+        reason = self._replan_reason(trav, goals, ai)
+        if reason is not None:
+            self._plan = self._make_plan(trav, goals, ai, reason)
             replanned = True
         plan = self._plan
         path = self._trace(plan, ai)
-        if not replanned and (path is None or self._path_changed(plan, trav, path)):
-            self._plan = plan = self._make_plan(trav, goals, ai)
-            replanned = True
-            path = self._trace(plan, ai)
+        if not replanned:
+            reason = "off the field" if path is None else (
+                "path changed" if self._path_changed(plan, trav, path) else None)
+            if reason is not None:
+                self._plan = plan = self._make_plan(trav, goals, ai, reason)
+                replanned = True
+                path = self._trace(plan, ai)
         if path is None:  # the agent is boxed in: no cell of its own component leads anywhere
             return self._emit(TURN_LEFT, agent, heading, False, True, math.inf, replanned,
                               collided, None)
 
         distance = float(plan.dist.flat[path[0]])
-        arrived = distance <= (self._tol_cells if plan.fallback else 0.0)
-        if arrived and plan.fallback and self._marks:
+        arrived = distance <= (min(self._tol_cells, self._step_cells) if plan.fallback else 0.0)
+        if arrived and plan.fallback and self._marks and not self._close_enough(agent, goals):
             # Stuck short of the goal: the collision marks may be what walls it off (they
             # only guess where the obstacle was), so forget them and plan once more.
             self._marks = []
             self._marks_version += 1
-            self._plan = plan = self._make_plan(trav, goals, ai)
+            self._plan = plan = self._make_plan(trav, goals, ai, "boxed in")
             replanned = True
             path = self._trace(plan, ai)
             distance = float(plan.dist.flat[path[0]])
-            arrived = distance <= (self._tol_cells if plan.fallback else 0.0)
+            arrived = distance <= (min(self._tol_cells, self._step_cells) if plan.fallback else 0.0)
         h, w = plan.shape
         self.path_cells = np.stack([path // w + plan.r0, path % w + plan.c0], axis=1)
         distance_m = distance * self.cell_size_m
         if arrived:
-            reached = not plan.fallback
+            reached = not plan.fallback or self._close_enough(agent, goals)
             action = STOP if (reached and stop_at_goal) else TURN_LEFT
             return self._emit(action, agent, heading, reached, plan.fallback, distance_m,
                               replanned, collided, None)
@@ -252,6 +267,11 @@ class FMMPlanner:
             action = TURN_LEFT if error > 0 else TURN_RIGHT
         return self._emit(action, agent, heading, False, plan.fallback, distance_m, replanned,
                           collided, (float(sub[0]), float(sub[1])))
+
+    def _close_enough(self, agent, goals) -> bool:
+        """Whether the agent is within `unreachable_tolerance_m` (Euclidean) of a goal cell."""
+        nearest = np.min(np.hypot(goals[:, 0] - agent[0], goals[:, 1] - agent[1]))
+        return bool(nearest * self.cell_size_m <= self.unreachable_tolerance_m + 1e-9)
 
     def _emit(self, action, agent, heading, reached, unreachable, distance_m, replanned,
               collided, subgoal) -> PlannerOutput:
@@ -297,26 +317,52 @@ class FMMPlanner:
             self._marks_version += 1
 
     # -------------------------------------------------------------- planning
-    def _needs_replan(self, trav, goals, ai) -> bool:
+    def _replan_reason(self, trav, goals, ai) -> str | None:
+        """Why the current field cannot be used this step (None: it can)."""
         plan = self._plan
-        if plan is None or not self.replan:
-            return True
+        if plan is None:
+            return "no plan"
+        if not self.replan:
+            return "every step"
         if plan.marks_version != self._marks_version:
-            return True
-        if plan.goals.shape != goals.shape or not np.array_equal(plan.goals, goals):
-            return True
+            return "collision marks"
+        if not (plan.goals.shape == goals.shape and np.array_equal(plan.goals, goals)) and \
+                not self._goal_grew_nearby(plan, goals, trav.shape):
+            return "goal"
         if self.replan_every is not None and self._step - plan.step >= self.replan_every:
-            return True
+            return "age"
         h, w = plan.shape
         margin = int(math.ceil(self._step_cells)) + 2
         r, c = ai[0] - plan.r0, ai[1] - plan.c0
         R, C = trav.shape
         inner = ((r >= margin or plan.r0 == 0) and (r < h - margin or plan.r0 + h == R) and
                  (c >= margin or plan.c0 == 0) and (c < w - margin or plan.c0 + w == C))
-        return not (0 <= r < h and 0 <= c < w and inner)
+        if not (0 <= r < h and 0 <= c < w and inner):
+            return "left crop"
+        return None
 
-    def _make_plan(self, trav, goals, ai) -> _Plan:
+    @staticmethod
+    def _goal_grew_nearby(plan: _Plan, goals, shape) -> bool:
+        """Whether the goal only gained cells within the tolerance of the planned goal (an
+        object seen from more of its sides): the planned approach region still lies within
+        the tolerance of the goal, so the field stays usable."""
+        if plan.fallback or len(goals) < len(plan.goals):
+            return False
+        h, w = plan.shape
+        r, c = goals[:, 0] - plan.r0, goals[:, 1] - plan.c0
+        if r.min() < 0 or c.min() < 0 or r.max() >= h or c.max() >= w:
+            return False
+        if not plan.goal_zone[r, c].all():
+            return False
+        new = np.sort(goals[:, 0] * shape[1] + goals[:, 1])
+        old = plan.goals[:, 0] * shape[1] + plan.goals[:, 1]
+        at = np.minimum(np.searchsorted(new, old), len(new) - 1)
+        return bool(np.all(new[at] == old))
+
+    def _make_plan(self, trav, goals, ai, reason: str) -> _Plan:
         self.stats["replans"] += 1
+        reasons = self.stats["replan_reasons"]
+        reasons[reason] = reasons.get(reason, 0) + 1
         R, C = trav.shape
         m = int(math.ceil(self.crop_margin_m / self.cell_size_m)) + int(math.ceil(self._tol_cells))
         lo = np.minimum(goals.min(axis=0), ai)
@@ -357,7 +403,8 @@ class FMMPlanner:
         _free_around(domain, a)
         g = goals - (r0, c0)
         g = g[(g[:, 0] >= 0) & (g[:, 0] < h) & (g[:, 1] >= 0) & (g[:, 1] < w)]
-        approach = domain & _near(g, (h, w), self._tol_cells)
+        zone = _near(g, (h, w), self._tol_cells)
+        approach = domain & zone
         dist = self._fmm(domain, approach)
         fallback = not math.isfinite(dist[a])
         if fallback:
@@ -365,8 +412,8 @@ class FMMPlanner:
             approach = np.zeros_like(domain)
             approach[target] = True
             dist = self._fmm(domain, approach)
-        return _Plan(r0, c0, dist, _descent(dist), domain, trav_crop, goals.copy(), fallback,
-                     self._step, self._marks_version)
+        return _Plan(r0, c0, dist, _descent(dist), domain, trav_crop, goals.copy(), zone,
+                     fallback, self._step, self._marks_version)
 
     def _fmm(self, domain: np.ndarray, approach: np.ndarray) -> np.ndarray:
         """(h, w) float64 geodesic distance in cells from `approach` through `domain`; inf

@@ -222,6 +222,20 @@ def test_goal_surrounded_by_obstacles_is_unreachable():
     assert all(o.action != STOP for o in outs) and outs[-1].unreachable
 
 
+def test_goal_deep_in_an_obstacle_is_reached_from_the_nearest_cell():
+    obstacles = room()
+    obstacles[60:100, 100:140] = True  # a large object seen only on its top
+    goal = np.array([[80, 108], [81, 108]])  # 0.65 m from the nearest free cell
+    pos, outs = drive(obstacles, np.array([80.0, 20.0]), 0.0, goal, budget=80)
+    assert outs[-1].action == STOP and outs[-1].reached and outs[-1].unreachable
+    assert np.min(np.hypot(*(goal - pos).T)) * CELL <= 0.9
+    # A stricter tolerance leaves it unreachable: it waits next to the object, turning.
+    pos, outs = drive(obstacles, np.array([80.0, 20.0]), 0.0, goal, budget=80,
+                      planner=FMMPlanner(unreachable_tolerance_m=0.5))
+    assert all(o.action != STOP for o in outs) and outs[-1].unreachable
+    assert np.min(np.hypot(*(goal - pos).T)) * CELL <= 0.9
+
+
 # ------------------------------------------------------------------ collisions
 def test_recovers_from_an_obstacle_missing_from_the_map():
     obstacles = room()
