@@ -24,8 +24,8 @@ class StreamConfig:
     frames: int = 2000
     points_per_frame: int = 512
     num_classes: int = 21
-    room_size_m: tuple[float, float, float] = (10.0, 8.0, 3.0)
-    num_furniture: int = 14
+    room_size_m: tuple[float, float, float] = (14.0, 12.0, 3.0)
+    num_furniture: int = 36
     seed: int = 0
 
 
@@ -51,22 +51,30 @@ class IndoorStream:
         self.config = config
         rng = np.random.default_rng(config.seed)
         W, D, H = config.room_size_m
+        self.room = np.array([W, D, H], np.float64)
+        path = np.array([self.camera_pose(t)[:2, 3] for t in np.linspace(0, config.frames, 400)])
         lo, hi, labels = [], [], []
-        for _ in range(config.num_furniture):
+        for _ in range(100 * config.num_furniture):
+            if len(lo) == config.num_furniture:
+                break
             size = rng.uniform([0.4, 0.4, 0.4], [2.0, 1.2, 1.8])
             along_wall = rng.random() < 0.6
             if along_wall:
                 x = rng.uniform(0, W - size[0])
                 y = 0.0 if rng.random() < 0.5 else D - size[1]
             else:
-                x, y = rng.uniform(1.5, W - 1.5 - size[0]), rng.uniform(1.5, D - 1.5 - size[1])
+                x, y = rng.uniform(1.0, W - 1.0 - size[0]), rng.uniform(1.0, D - 1.0 - size[1])
+            # The camera walks a loop through the room: keep furniture 0.4 m off its path.
+            inside = ((path[:, 0] > x - 0.4) & (path[:, 0] < x + size[0] + 0.4) &
+                      (path[:, 1] > y - 0.4) & (path[:, 1] < y + size[1] + 0.4))
+            if inside.any():
+                continue
             lo.append([x, y, 0.0])
             hi.append([x + size[0], y + size[1], size[2]])
             labels.append(int(rng.integers(1, config.num_classes)))
         self.box_lo = np.array(lo, np.float64)
         self.box_hi = np.array(hi, np.float64)
         self.box_label = np.array(labels, np.int64)
-        self.room = np.array([W, D, H], np.float64)
         self.intrinsics = Intrinsics.from_hfov(640, 480, 79.0)
         # A look-alike partner per class: errors of the predictor go there first.
         self.confusion_partner = rng.permutation(config.num_classes)
@@ -122,7 +130,7 @@ class IndoorStream:
         K = self.intrinsics
         for t in range(cfg.frames):
             pose = self.camera_pose(t)
-            n_rays = int(cfg.points_per_frame * 1.6)
+            n_rays = int(cfg.points_per_frame * 2.5)
             u = rng.integers(0, K.width, n_rays)
             v = rng.integers(0, K.height, n_rays)
             cam = np.stack([(u - K.cx) / K.fx, (v - K.cy) / K.fy, np.ones(n_rays)], axis=1)
