@@ -256,7 +256,7 @@ def solid_cells(tris: np.ndarray, origin, cell_size: float, shape, z: float) -> 
 
 def inflation_kernel(radius: float, cell_size: float) -> np.ndarray:
     """(2k+1, 2k+1) uint8: offsets whose cell square comes within `radius` of a cell centre."""
-    k = int(np.ceil(radius / cell_size + 0.5))
+    k = int(np.floor(radius / cell_size + 0.5))
     d = np.abs(np.arange(-k, k + 1))
     gap = np.maximum(d - 0.5, 0.0) * cell_size
     return (gap[:, None] ** 2 + gap[None, :] ** 2 <= radius ** 2).astype(np.uint8)

@@ -108,8 +108,18 @@ def _revolve_template(sections: int) -> tuple[np.ndarray, np.ndarray]:
 def frustum(cx, cy, z0, z1, r0, r1, color, sections: int = 10, ry_scale: float = 1.0) -> Part:
     """A vertical capped frustum (a cylinder when r0 == r1, a cone when r1 == 0) centred on
     (cx, cy) from height z0 to z1; `ry_scale` squashes it along y into an elliptic one."""
-    faces, ring = _revolve_template(sections)
     scale = np.array([1.0, ry_scale])
+    if r1 == 0.0:  # a cone: one apex, no degenerate triangles
+        faces, ring = _cone_template(sections)
+        v = np.empty((sections + 2, 3))
+        v[:sections, :2] = ring * r0 * scale + (cx, cy)
+        v[:sections, 2] = z0
+        v[sections] = (cx, cy, z1)
+        v[sections + 1] = (cx, cy, z0)
+        colors = np.empty((len(faces), 3), dtype=np.uint8)
+        colors[:] = color
+        return Part(v, faces.copy(), colors)
+    faces, ring = _revolve_template(sections)
     v = np.empty((2 * sections + 2, 3))
     v[:sections, :2] = ring * r0 * scale + (cx, cy)
     v[:sections, 2] = z0
@@ -137,6 +147,17 @@ def horizontal_cylinder(p0, p1, radius, color, sections: int = 8) -> Part:
     R = np.stack([u, w, axis], axis=1)
     part.vertices = part.vertices @ R.T + p0
     return part
+
+
+@lru_cache(maxsize=8)
+def _cone_template(sections: int) -> tuple[np.ndarray, np.ndarray]:
+    """Faces of a capped cone: ring (bottom), apex, bottom centre."""
+    n = sections
+    i = np.arange(n)
+    j = (i + 1) % n
+    faces = np.concatenate([np.stack([i, j, np.full(n, n)], 1), np.stack([np.full(n, n + 1), j, i], 1)])
+    angles = 2.0 * math.pi * i / n
+    return faces.astype(np.int32), np.stack([np.cos(angles), np.sin(angles)], 1)
 
 
 @lru_cache(maxsize=1)
