@@ -312,3 +312,14 @@ def test_noisy_predictor_world():
     np.testing.assert_array_equal(b["semantic"], noisy.reset(seed=0)["semantic"])  # seeded
     oracle.close()
     noisy.close()
+
+
+def test_schedule_wraps_around_the_split():
+    from navfusion.sim.houses import SPLITS
+
+    w = ObjectNavWorld(WorldConfig(**dict(SMALL, episodes_per_house=1)))
+    w.reset(seed=len(SPLITS["val"]))  # one past the last val house: house 0 again
+    wrapped = w.house.seed
+    w.reset(seed=0)
+    assert w.house.seed == wrapped
+    w.close()

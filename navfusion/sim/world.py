@@ -3,10 +3,10 @@
 `ObjectNavWorld` plays one episode at a time with Habitat's action set (STOP, MOVE_FORWARD,
 TURN_LEFT, TURN_RIGHT; see `navfusion.sim.motion`). Its episodes follow a fixed schedule:
 episode k of the schedule is episode k mod E of house k div E (E = episodes_per_house), houses
-being `generate_house(house_seed(split, i))`. `reset(seed=k)` plays schedule entry k, so a seed
-always gives the same house, episode and observations; `reset()` plays the next entry. The
-current house, its NavGrid, episodes, renderer and goal regions are cached until the schedule
-moves to another house.
+being `generate_house(house_seed(split, i))` (i modulo the split's size). `reset(seed=k)`
+plays schedule entry k, so a seed always gives the same house, episode and observations;
+`reset()` plays the next entry. The current house, its NavGrid, episodes, renderer and goal
+regions are cached until the schedule moves to another house.
 
 Observations (dict): rgb (H, W, 3) uint8; depth (H, W) float32 metres (0 = invalid);
 semantic (H, W, M + 1) float32 probabilities from the predictor; pose (3,) float32
@@ -200,13 +200,14 @@ class ObjectNavWorld:
     # ------------------------------------------------------------------ schedule
     def _entry(self, k: int):
         """(house seed, episode or None, episode index) of schedule entry k."""
-        from navfusion.sim.houses import house_seed
+        from navfusion.sim.houses import SPLITS, house_seed
 
         if self._episode_list is not None:
             episode = self._episode_list[k % len(self._episode_list)]
             return episode.house_seed, episode, k % len(self._episode_list)
         E = self.config.episodes_per_house
-        index = self._house_offset + self._house_stride * (k // E)
+        # A schedule longer than the split starts over with its first house.
+        index = (self._house_offset + self._house_stride * (k // E)) % len(SPLITS[self.config.split])
         return house_seed(self.config.split, index), None, k % E
 
     def _house_cache(self, seed: int) -> _HouseCache:
