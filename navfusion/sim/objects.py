@@ -387,7 +387,7 @@ def toilet(rng) -> ObjectModel:
     L = bl + td
     parts = [box((-0.12, -L / 2 + 0.1, 0.0), (0.12, L / 2 - td, sh - 0.12), ceramic),
              frustum(0, -L / 2 + bl / 2, sh - 0.16, sh - 0.02, bw / 2 * 0.8, bw / 2, ceramic, 12, bl / bw),
-             frustum(0, -L / 2 + bl / 2, sh - 0.02, sh, bw / 2, bw / 2, _color(rng, WHITE + DARK, 6), 12, bl / bw),
+             frustum(0, -L / 2 + bl / 2, sh - 0.02, sh, bw / 2, bw / 2, _color(rng, WHITE + WOOD, 6), 12, bl / bw),
              box((-tw / 2, L / 2 - td, 0.2), (tw / 2, L / 2, sh + th), ceramic),
              box((-tw / 2 - 0.01, L / 2 - td - 0.01, sh + th), (tw / 2 + 0.01, L / 2, sh + th + 0.03), ceramic)]
     return ObjectModel("toilet", parts)
@@ -449,14 +449,20 @@ def tv_monitor(rng, mount: str = "stand") -> ObjectModel:
 
 def shower(rng, ceiling_height: float = 2.6) -> ObjectModel:
     w, d = _u(rng, 0.8, 1.0), _u(rng, 0.8, 1.0)
-    tray, glass, metal = _color(rng, WHITE, 6), _color(rng, ((185, 205, 215), (200, 215, 220)), 6), _color(rng, METAL)
+    tray, metal = _color(rng, WHITE, 6), _color(rng, METAL)
+    glass = _color(rng, ((150, 200, 210), (165, 210, 200), (140, 185, 205)), 8)  # tinted, unlike wall paint
     gh = min(1.95, ceiling_height - 0.2)
+    fw = w * 0.55  # the front screen covers half the opening; the rest is the way in
     parts = [box((-w / 2, -d / 2, 0.0), (w / 2, d / 2, 0.08), tray),
-             box((-w / 2, -d / 2, 0.08), (-w / 2 + 0.01, d / 2, gh), glass),       # side screen
-             box((-w / 2 + 0.01, -d / 2, 0.08), (-w / 2 + w * 0.55, -d / 2 + 0.01, gh), glass),  # half front
-             box((w / 4 - 0.015, d / 2 - 0.04, 0.9), (w / 4 + 0.015, d / 2 - 0.01, gh), metal),  # riser
+             box((-w / 2, -d / 2, 0.08), (-w / 2 + 0.01, d / 2, gh), glass),                      # side screen
+             box((-w / 2 + 0.01, -d / 2, 0.08), (-w / 2 + fw, -d / 2 + 0.01, gh), glass),         # front screen
+             box((-w / 2 - 0.005, -d / 2 - 0.005, gh), (-w / 2 + 0.02, d / 2, gh + 0.03), metal),  # frame rails
+             box((-w / 2 + 0.02, -d / 2 - 0.005, gh), (-w / 2 + fw, -d / 2 + 0.02, gh + 0.03), metal),
+             box((-w / 2 + fw - 0.02, -d / 2 - 0.005, 0.08), (-w / 2 + fw, -d / 2 + 0.02, gh), metal),
+             box((w / 4 - 0.015, d / 2 - 0.04, 0.9), (w / 4 + 0.015, d / 2 - 0.01, gh), metal),    # riser
              box((w / 4 - 0.015, d / 2 - 0.25, gh - 0.03), (w / 4 + 0.015, d / 2 - 0.04, gh), metal),
-             frustum(w / 4, d / 2 - 0.25, gh - 0.07, gh - 0.03, 0.09, 0.06, metal, 10)]
+             frustum(w / 4, d / 2 - 0.25, gh - 0.07, gh - 0.03, 0.09, 0.06, metal, 10),
+             box((w / 4 - 0.06, d / 2 - 0.03, 1.0), (w / 4 + 0.06, d / 2 - 0.01, 1.1), metal)]    # mixer
     return ObjectModel("shower", parts)
 
 

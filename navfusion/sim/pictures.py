@@ -130,7 +130,7 @@ def draw_agent_view(fig, frame, category_set="mp3d21", title=None) -> None:
     axes[0].set_title("RGB", fontsize=9)
     depth = np.where(frame.depth > 0, frame.depth, np.nan)
     im = axes[1].imshow(depth, cmap="viridis", vmin=0.0, vmax=5.0)
-    axes[1].set_title("depth (m, 0 = out of range)", fontsize=9)
+    axes[1].set_title("depth (m; white: outside 0.5-5 m)", fontsize=9)
     fig.colorbar(im, ax=axes[1], fraction=0.035, pad=0.02)
     sem = np.full(frame.category.shape + (3,), 0.85)
     seen = sorted(set(np.unique(frame.category).tolist()) - {-1})
