@@ -196,3 +196,15 @@ def test_bad_arguments_raise(world):
     with pytest.raises(TypeError, match="category_set"):
         goal_region(house, grid, 0, 7)
     assert generate_episodes(house, grid, 0, MP3D, "val") == []
+
+
+def test_pictures_are_written(tmp_path):
+    import matplotlib.image as mpimg
+
+    from navfusion.sim.pictures import main
+
+    assert main(["--seed", "100003", "--out", str(tmp_path), "--episode", "0"]) == 0
+    for name in ("house_top_down_100003.png", "agent_view_100003.png"):
+        img = mpimg.imread(tmp_path / name)
+        assert img.shape[0] > 300 and img.shape[1] > 600
+        assert img[..., :3].std() > 0.05  # not a blank canvas

@@ -76,7 +76,7 @@ class HouseConfig:
     min_size: tuple[float, float] = (8.0, 8.0)       # footprint (x, y) bounds, metres
     max_size: tuple[float, float] = (25.0, 20.0)
     min_room_side: float = 2.4                        # metres, wall centre to wall centre
-    room_area: tuple[float, float] = (12.0, 28.0)    # target m^2 per room, sets the footprint
+    room_area: tuple[float, float] = (12.0, 40.0)    # target m^2 per room, sets the footprint
     wall_thickness: float = 0.1
     ceiling_height: tuple[float, float] = (2.6, 3.0)
     door_width: tuple[float, float] = (0.9, 1.2)

@@ -74,7 +74,9 @@ def draw_top_down(ax, house, grid=None, category_set="mp3d21", episode=None, reg
             ax.imshow(walls, origin="lower", extent=extent, interpolation="nearest", zorder=5)
     inst_cat = house.instance_category(cs)
     goals = set(episode.goal_instances) if episode is not None else set()
-    for o in sorted(house.objects, key=lambda o: o.bounds[1, 2] - (o.support >= 0) * 0.0):
+    # Big footprints first so that small objects and things resting on others stay visible.
+    area = {o.instance_id: np.prod(o.bounds[1, :2] - o.bounds[0, :2]) for o in house.objects}
+    for o in sorted(house.objects, key=lambda o: (o.support >= 0, -area[o.instance_id])):
         c = inst_cat[o.instance_id]
         face = colors[c] if c >= 0 else CLUTTER_COLOR
         (x0, y0, _), (x1, y1, _) = o.bounds
@@ -94,7 +96,7 @@ def draw_top_down(ax, house, grid=None, category_set="mp3d21", episode=None, reg
         ax.set_title(f"house {house.seed}", fontsize=10)
     present = sorted(set(inst_cat[inst_cat >= 0].tolist()))
     handles = [Patch(facecolor=colors[c], edgecolor="black", linewidth=0.4, label=cs.names[c]) for c in present]
-    handles.append(Patch(facecolor=CLUTTER_COLOR, alpha=0.6, label="clutter"))
+    handles.append(Patch(facecolor=CLUTTER_COLOR, alpha=0.6, label="other objects"))
     if region is not None:
         handles.append(Patch(facecolor=(*colors[region.category], 0.45), label=f"success region ({region.mode})"))
     handles.append(Patch(facecolor="white", edgecolor="#999999", label="navigable"))
