@@ -103,32 +103,50 @@ class BlockGrid {
   // bound shrinks as they go. fn sees whole chunks (unused slots at +inf).
   template <class Limit, class Fn>
   void for_each_chunk_nearest_first(float px, float py, float pz, double r, Limit&& limit2, Fn&& fn) const {
-    const int64_t bx = block_of(px), by = block_of(py), bz = block_of(pz);
-    const int32_t brick = find_brick(pack(bx >> kBrickBits, by >> kBrickBits, bz >> kBrickBits));
-    const int32_t own = brick < 0 ? -1 : bricks_.row(brick)[local_index(bx, by, bz)];
-    scan_chain(own, fn);
-    visit(px, py, pz, r, limit2, fn, own);
+    if (2.0 * (r + kEps) >= block_size_) {
+      const int64_t bx = block_of(px), by = block_of(py), bz = block_of(pz);
+      const int32_t own = head_of(bx, by, bz);
+      scan_chain(own, fn);
+      visit(px, py, pz, r, limit2, fn, own);
+      return;
+    }
+    // r < block/2: along each axis the ball reaches at most the one neighbour on the side of
+    // the nearer face, so the candidates are the own block and up to 7 neighbours, visited in
+    // order of their gap and pruned by the shrinking bound.
+    const double p[3] = {px, py, pz};
+    int64_t k[3], step[3];
+    double gap2[3];
+    for (int a = 0; a < 3; ++a) {
+      k[a] = block_of(p[a]);
+      const double lo = p[a] - double(k[a]) * block_size_, hi = block_size_ - lo;
+      step[a] = lo < hi ? -1 : 1;
+      const double g = (lo < hi ? lo : hi) - kEps;
+      gap2[a] = g > 0.0 ? g * g : 0.0;
+    }
+    const double r2 = (r + kEps) * (r + kEps);
+    scan_chain(head_of(k[0], k[1], k[2]), fn);
+    static constexpr int kOrder[7] = {4, 2, 1, 6, 5, 3, 7};  // single axes, pairs, the corner
+    for (int m : kOrder) {
+      const double g2 = ((m & 4) ? gap2[0] : 0.0) + ((m & 2) ? gap2[1] : 0.0) + ((m & 1) ? gap2[2] : 0.0);
+      if (g2 > r2 || g2 > limit2()) continue;
+      scan_chain(head_of(k[0] + ((m & 4) ? step[0] : 0), k[1] + ((m & 2) ? step[1] : 0),
+                         k[2] + ((m & 1) ? step[2] : 0)),
+                 fn);
+    }
   }
 
-  // Cache hints for a coming query around p: stage 0 fetches the block slots, stage 1 (issued
-  // later, when the slots have arrived) the head chunks. Changes nothing.
-  void prefetch(float px, float py, float pz, double r, int stage) const {
-    const double re = r + kEps;
-    const int64_t x0 = block_of(px - re), x1 = block_of(px + re);
-    const int64_t y0 = block_of(py - re), y1 = block_of(py + re);
-    const int64_t z0 = block_of(pz - re), z1 = block_of(pz + re);
-    for (int64_t bx = x0; bx <= x1; ++bx)
-      for (int64_t by = y0; by <= y1; ++by)
-        for (int64_t bz = z0; bz <= z1; ++bz) {
-          const int32_t brick = find_brick(pack(bx >> kBrickBits, by >> kBrickBits, bz >> kBrickBits));
-          if (brick < 0) continue;
-          const int32_t* slot = bricks_.row(brick) + local_index(bx, by, bz);
-          if (stage == 0) {
-            __builtin_prefetch(slot);
-          } else if (*slot >= 0) {
-            __builtin_prefetch(&chunks_[*slot]);
-          }
-        }
+  // Cache hints for a coming query around p: stage 0 fetches the own block's slot, stage 1
+  // (issued later, when the slot has arrived) its head chunk. Changes nothing.
+  void prefetch(float px, float py, float pz, int stage) const {
+    const int64_t bx = block_of(px), by = block_of(py), bz = block_of(pz);
+    const int32_t brick = find_brick(pack(bx >> kBrickBits, by >> kBrickBits, bz >> kBrickBits));
+    if (brick < 0) return;
+    const int32_t* slot = bricks_.row(brick) + local_index(bx, by, bz);
+    if (stage == 0) {
+      __builtin_prefetch(slot);
+    } else if (*slot >= 0) {
+      __builtin_prefetch(&chunks_[*slot]);
+    }
   }
 
   size_t num_bricks() const { return bricks_.size(); }
@@ -150,6 +168,12 @@ class BlockGrid {
   static constexpr size_t kInitialTable = 64;
   static constexpr int64_t kEmptyKey = -1;
   static constexpr double kEps = 1e-6;  // metres; guards block bounds against rounding
+
+  // Head chunk of a block, -1 if the block holds nothing.
+  int32_t head_of(int64_t bx, int64_t by, int64_t bz) const {
+    const int32_t brick = find_brick(pack(bx >> kBrickBits, by >> kBrickBits, bz >> kBrickBits));
+    return brick < 0 ? -1 : bricks_.row(brick)[local_index(bx, by, bz)];
+  }
 
   template <class Fn>
   void scan_chain(int32_t c, Fn& fn) const {

@@ -20,17 +20,17 @@ inline int octant(float ax, float ay, float az, float bx, float by, float bz) {
   return (bx >= ax) << 2 | (by >= ay) << 1 | int(bz >= az);
 }
 
-// Sum of f(0) + ... + f(n - 1) in 8 independent lanes: no serial dependency chain, so the
+// Sum of f(0) + ... + f(n - 1) in 4 independent lanes (one SSE register): no serial dependency chain, so the
 // compiler vectorises it (the order of a float sum is immaterial here: values are compared
 // with tolerances, never bit for bit).
 template <class F>
 inline float lane_sum(int n, F&& f) {
-  float a[8] = {0, 0, 0, 0, 0, 0, 0, 0};
+  float a[4] = {0, 0, 0, 0};
   int k = 0;
-  for (; k + 8 <= n; k += 8)
-    for (int l = 0; l < 8; ++l) a[l] += f(k + l);
-  for (int l = 0; k + l < n; ++l) a[l] += f(k + l);
-  return ((a[0] + a[1]) + (a[2] + a[3])) + ((a[4] + a[5]) + (a[6] + a[7]));
+  for (; k + 4 <= n; k += 4)
+    for (int l = 0; l < 4; ++l) a[l] += f(k + l);
+  for (; k < n; ++k) a[0] += f(k);
+  return (a[0] + a[1]) + (a[2] + a[3]);
 }
 
 // Natural log of a positive normal float, |error| < 2e-6 (float rounding of the exponent
@@ -212,20 +212,19 @@ IntegrateStats PointMap::integrate(const float* points, const float* probs, int6
   }
   IntegrateStats stats;
   std::vector<float> p(M_);
-  // Queries are latency bound (block slots and chunks miss the cache), so the blocks of row
-  // r + 4 are requested, and the chunks of row r + 2, while row r is processed.
-  constexpr int64_t kAhead = 16;
-  const double mr = cfg_.merge_radius;
+  // The own block of row r + 8 is requested, and its head chunk for row r + 4, while row r is
+  // processed: the chunk is usually where the nearest point lives.
+  constexpr int64_t kAhead = 8;
   for (int64_t r = 0; r < std::min(n, kAhead); ++r)
-    grid_.prefetch(points[r * 3], points[r * 3 + 1], points[r * 3 + 2], mr, 0);
+    grid_.prefetch(points[r * 3], points[r * 3 + 1], points[r * 3 + 2], 0);
   for (int64_t r = 0; r < n; ++r) {
     if (r + kAhead < n) {
       const float* a = points + (r + kAhead) * 3;
-      grid_.prefetch(a[0], a[1], a[2], mr, 0);
+      grid_.prefetch(a[0], a[1], a[2], 0);
     }
     if (r + kAhead / 2 < n) {
       const float* a = points + (r + kAhead / 2) * 3;
-      grid_.prefetch(a[0], a[1], a[2], mr, 1);
+      grid_.prefetch(a[0], a[1], a[2], 1);
     }
     const float* in = probs + r * M_;
     const float inv = 1.0f / lane_sum(M_, [in](int k) { return in[k]; });
