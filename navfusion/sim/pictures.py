@@ -22,6 +22,7 @@ from navfusion.sim.categories import CategorySet, get_category_set
 ROOM_COLORS = {"living_room": "#f6e3b4", "kitchen": "#d5ecc2", "dining_room": "#f9d4b8", "bedroom": "#d6e4f5",
                "bathroom": "#c9ece9", "office": "#e6d8f0", "corridor": "#e8e8e8"}
 CLUTTER_COLOR = (0.55, 0.55, 0.55)
+SUCCESS_RGBA = (0.86, 0.08, 0.24, 0.35)  # one colour for every target, unlike any category's
 
 
 def category_colors(category_set: CategorySet) -> np.ndarray:
@@ -66,7 +67,7 @@ def draw_top_down(ax, house, grid=None, category_set="mp3d21", episode=None, reg
         ax.imshow(nav, origin="lower", extent=extent, interpolation="nearest", zorder=1)
         if region is not None:
             over = np.zeros((R, C, 4))
-            over[region.success_mask] = (*colors[region.category], 0.45)
+            over[region.success_mask] = SUCCESS_RGBA
             ax.imshow(over, origin="lower", extent=extent, interpolation="nearest", zorder=2)
         if grid.structure is not None:
             walls = np.zeros((R, C, 4))
@@ -98,7 +99,8 @@ def draw_top_down(ax, house, grid=None, category_set="mp3d21", episode=None, reg
     handles = [Patch(facecolor=colors[c], edgecolor="black", linewidth=0.4, label=cs.names[c]) for c in present]
     handles.append(Patch(facecolor=CLUTTER_COLOR, alpha=0.6, label="other objects"))
     if region is not None:
-        handles.append(Patch(facecolor=(*colors[region.category], 0.45), label=f"success region ({region.mode})"))
+        handles.append(Patch(facecolor=SUCCESS_RGBA, label=f"success region ({region.mode})"))
+        handles.append(Patch(facecolor="white", edgecolor="red", linewidth=2.0, label="goal instances"))
     handles.append(Patch(facecolor="white", edgecolor="#999999", label="navigable"))
     ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7, frameon=False)
     b = np.array([r.rect for r in house.rooms])
