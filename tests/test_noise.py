@@ -154,10 +154,16 @@ def test_invalid_depth_inputs():
         RedwoodDepthNoise(1.0, min_depth=2.0, max_depth=1.0)
 
 
-def test_odometry_follows_commands_and_drifts():
-    from test_motion import room
+class OpenFloor:
+    """A NavGrid stand-in: 30 x 30 m, all navigable (5 cm cells from the origin)."""
 
-    motion = AgentMotion(room(30.0, 30.0), actuation_noise=1.0)
+    cell_size = 0.05
+    origin = np.zeros(2)
+    navigable = np.ones((600, 600), bool)
+
+
+def test_odometry_follows_commands_and_drifts():
+    motion = AgentMotion(OpenFloor(), actuation_noise=1.0)
     rng = np.random.default_rng(0)
     start = np.array([5.0, 15.0, 0.0])
     true = start.copy()
@@ -171,7 +177,7 @@ def test_odometry_follows_commands_and_drifts():
     # ... while the body overshoots and veers (means 0.014 m along, 0.009 m sideways per step)
     assert np.hypot(*(true[:2] - odo.reading[:2])) > 0.2
     # no actuation noise: readings are the true pose
-    exact = AgentMotion(room(30.0, 30.0))
+    exact = AgentMotion(OpenFloor())
     true = start.copy()
     odo = OdometryPose(start)
     for a in (1, 2, 1, 1, 3, 1):
