@@ -147,8 +147,9 @@ def goal_region(house: House, grid: NavGrid, category_id: int, category_set="mp3
                 mode: str = "paper", success_distance: float = 1.0, _footprints=None) -> GoalRegion:
     """The success region of goal category `category_id` in `house` (see the module docstring)."""
     cs = _category_set(category_set)
-    if isinstance(category_id, bool) or int(category_id) != category_id or not 0 <= category_id < cs.num_categories:
-        raise ValueError(f"category_id must be in [0, {cs.num_categories}) for {cs.name!r}, got {category_id!r}")
+    M = cs.num_categories
+    if isinstance(category_id, bool) or int(category_id) != category_id or not 0 <= category_id < M:
+        raise ValueError(f"category_id must be in [0, {M}) for {cs.name!r}, got {category_id!r}")
     if mode not in MODES:
         raise ValueError(f"unknown success mode {mode!r}; expected one of {MODES}")
     if not (np.isfinite(success_distance) and success_distance > 0):
@@ -186,7 +187,10 @@ def generate_episodes(house: House, grid: NavGrid, n: int, category_set="mp3d21"
         raise ValueError(f"need 0 <= min_geodesic < max_geodesic, got {min_geodesic}, {max_geodesic}")
     if not (np.isfinite(min_ratio) and min_ratio >= 1.0):
         raise ValueError(f"min_ratio must be >= 1 (geodesic >= euclidean always), got {min_ratio}")
-    rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng([int(house.seed), int(seed)])
+    if isinstance(seed, np.random.Generator):
+        rng = seed
+    else:
+        rng = np.random.default_rng([int(house.seed), int(seed)])
     inst_cat = house.instance_category(cs)
     cats = sorted(set(inst_cat[inst_cat >= 0].tolist()))
     ids = np.nonzero(inst_cat >= 0)[0].tolist()
@@ -216,9 +220,10 @@ def generate_episodes(house: House, grid: NavGrid, n: int, category_set="mp3d21"
                 continue
             c, region = entry[0], entry[1]
             (x, y), geo, euc, goals = ep
-            episodes.append(Episode(f"{split}_{house.seed}_{len(episodes):03d}", int(house.seed), split, cs.name,
-                                    (x, y), float(rng.uniform(0.0, 2.0 * math.pi)), int(c), cs.names[c],
-                                    goals, geo, euc, mode, float(success_distance)))
+            heading = float(rng.uniform(0.0, 2.0 * math.pi))
+            episodes.append(Episode(f"{split}_{house.seed}_{len(episodes):03d}", int(house.seed), split,
+                                    cs.name, (x, y), heading, int(c), cs.names[c], goals, geo, euc, mode,
+                                    float(success_distance)))
         order = [e for e in order if not any(e is f for f in failed)]
     return episodes
 
@@ -235,7 +240,8 @@ def _sample_start(entry, rng, grid, labels, tries, min_ratio):
             j = int(ok[0])
             r, col = int(cand_r[k[j]]), int(cand_c[k[j]])
             start_label = labels[r, col]
-            goals = sorted(i for i, (rr, cc) in region.instance_cells.items() if (labels[rr, cc] == start_label).any())
+            goals = sorted(i for i, (rr, cc) in region.instance_cells.items()
+                           if (labels[rr, cc] == start_label).any())
             return (float(xy[j, 0]), float(xy[j, 1])), float(geo[j]), float(euc[j]), goals
     return None
 
@@ -252,7 +258,8 @@ def save_episodes(path, episodes: list[Episode]) -> None:
 
 _FIELDS = {"episode_id": str, "house_seed": int, "split": str, "category_set": str, "start_position": list,
            "start_heading": float, "target_category": int, "target_name": str, "goal_instances": list,
-           "geodesic_distance": float, "euclidean_distance": float, "success_mode": str, "success_distance": float}
+           "geodesic_distance": float, "euclidean_distance": float, "success_mode": str,
+           "success_distance": float}
 
 
 def _episode_from_dict(d, where: str) -> Episode:
@@ -261,12 +268,13 @@ def _episode_from_dict(d, where: str) -> Episode:
         raise ValueError(f"{where}: expected the fields {sorted(_FIELDS)}, got {got}")
     for k, t in _FIELDS.items():
         v = d[k]
-        ok = isinstance(v, (int, float)) and not isinstance(v, bool) if t is float else isinstance(v, t) and not isinstance(v, bool)
-        if not ok:
+        number_ok = isinstance(v, (int, float)) and not isinstance(v, bool)  # JSON writes 1.0 as 1.0, 1 as 1
+        if not (number_ok if t is float else isinstance(v, t) and not isinstance(v, bool)):
             raise ValueError(f"{where}: field {k!r} must be {t.__name__}, got {v!r}")
     cs = get_category_set(d["category_set"])
-    if not 0 <= d["target_category"] < cs.num_categories or cs.names[d["target_category"]] != d["target_name"]:
-        raise ValueError(f"{where}: target {d['target_category']} / {d['target_name']!r} is not a category of {cs.name!r}")
+    c = d["target_category"]
+    if not 0 <= c < cs.num_categories or cs.names[c] != d["target_name"]:
+        raise ValueError(f"{where}: target {c} / {d['target_name']!r} is not a category of {cs.name!r}")
     pos = d["start_position"]
     if len(pos) != 2 or not all(isinstance(p, (int, float)) and math.isfinite(p) for p in pos):
         raise ValueError(f"{where}: start_position must be 2 finite numbers, got {pos!r}")
@@ -277,10 +285,10 @@ def _episode_from_dict(d, where: str) -> Episode:
     for k in ("start_heading", "geodesic_distance", "euclidean_distance", "success_distance"):
         if not math.isfinite(d[k]):
             raise ValueError(f"{where}: {k} must be finite, got {d[k]!r}")
-    return Episode(d["episode_id"], d["house_seed"], d["split"], d["category_set"], (float(pos[0]), float(pos[1])),
-                   float(d["start_heading"]), d["target_category"], d["target_name"], list(d["goal_instances"]),
-                   float(d["geodesic_distance"]), float(d["euclidean_distance"]), d["success_mode"],
-                   float(d["success_distance"]))
+    return Episode(d["episode_id"], d["house_seed"], d["split"], d["category_set"],
+                   (float(pos[0]), float(pos[1])), float(d["start_heading"]), c, d["target_name"],
+                   list(d["goal_instances"]), float(d["geodesic_distance"]), float(d["euclidean_distance"]),
+                   d["success_mode"], float(d["success_distance"]))
 
 
 def load_episodes(path) -> list[Episode]:

@@ -64,7 +64,8 @@ class RoomFurnisher:
         self.gy = iy0 + (np.arange(ny) + 0.5) * (iy1 - iy0) / ny
         self.base_free = (((self.gy >= iy0 + CLEAR_M) & (self.gy <= iy1 - CLEAR_M))[:, None]
                           & ((self.gx >= ix0 + CLEAR_M) & (self.gx <= ix1 - CLEAR_M))[None, :])
-        self.door_cells = [(int(np.abs(self.gy - py).argmin()), int(np.abs(self.gx - px).argmin())) for px, py in door_pts]
+        self.door_cells = [(int(np.abs(self.gy - py).argmin()), int(np.abs(self.gx - px).argmin()))
+                           for px, py in door_pts]
 
     # ------------------------------------------------------------------ constraint checks
     @property
@@ -179,8 +180,8 @@ class RoomFurnisher:
             else:
                 xy = (ix0 + gap, lo)
             iid = self._try(model, yaw, xy, side=s)
-            if iid is not None or (along is not None and side is not None) or end is not None and side is not None:
-                return iid
+            if iid is not None or (side is not None and (along is not None or end is not None)):
+                return iid  # placed, or a fully specified spot that did not work
         return None
 
     def _free_along(self, s, length, depth, gap, z0, z1) -> float | None:
@@ -204,7 +205,8 @@ class RoomFurnisher:
                 blocked.append((q0, q1))
         for i in self.ids:
             o = self.scene.objects[i].bounds
-            p0, p1, q0, q1 = (o[0, 1], o[1, 1], o[0, 0], o[1, 0]) if horizontal else (o[0, 0], o[1, 0], o[0, 1], o[1, 1])
+            p0, p1, q0, q1 = ((o[0, 1], o[1, 1], o[0, 0], o[1, 0]) if horizontal
+                              else (o[0, 0], o[1, 0], o[0, 1], o[1, 1]))
             if p0 < band[1] + 0.01 and band[0] - 0.01 < p1 and o[0, 2] < z1 and z0 < o[1, 2]:
                 blocked.append((q0 - 0.01, q1 + 0.01))
         lo, hi = a0 + gap + length / 2, a1 - gap - length / 2
@@ -213,7 +215,8 @@ class RoomFurnisher:
         intervals = [(lo, hi)]
         for q0, q1 in blocked:  # centres within length / 2 of a blocked span are out
             c0, c1 = q0 - length / 2, q1 + length / 2
-            intervals = [piece for a, b in intervals for piece in ((a, min(b, c0)), (max(a, c1), b)) if piece[1] > piece[0]]
+            pieces = [(a, min(b, c0)) for a, b in intervals] + [(max(a, c1), b) for a, b in intervals]
+            intervals = sorted(p for p in pieces if p[1] > p[0])
         if not intervals:
             return None
         widths = np.array([b - a for a, b in intervals])
@@ -240,7 +243,8 @@ class RoomFurnisher:
             size = b[1] - b[0]
             if size[0] > ix1 - ix0 - 2 * margin or size[1] > iy1 - iy0 - 2 * margin:
                 continue
-            xy = (self.rng.uniform(ix0 + margin, ix1 - margin - size[0]), self.rng.uniform(iy0 + margin, iy1 - margin - size[1]))
+            xy = (self.rng.uniform(ix0 + margin, ix1 - margin - size[0]),
+                  self.rng.uniform(iy0 + margin, iy1 - margin - size[1]))
             iid = self._try(model, k, xy)
             if iid is not None:
                 return iid
@@ -299,10 +303,9 @@ class RoomFurnisher:
         if tid is None:
             return None
         t = self.scene.objects[tid].bounds
-        sides = []  # (yaw of chair facing the table, side length, axis)
         lx, ly = t[1, 0] - t[0, 0], t[1, 1] - t[0, 1]
-        for yaw, length in ((2, lx), (0, lx), (1, ly), (3, ly)) if lx >= ly else ((1, ly), (3, ly), (2, lx), (0, lx)):
-            sides.append((yaw, length))
+        # (yaw of a chair facing the table from that side, side length), long sides first
+        sides = [(2, lx), (0, lx), (1, ly), (3, ly)] if lx >= ly else [(1, ly), (3, ly), (2, lx), (0, lx)]
         placed = 0
         for yaw, length in sides:
             per_side = max(1, int(length / 0.6))
@@ -342,6 +345,7 @@ def _pictures(f, lo, hi):
 
 
 def _bedroom(f):
+    u = f.rng.uniform
     short = min(f.width, f.depth)
     widths = [float(f.rng.choice([0.95, 1.4, 1.6, 1.8] if short > 3.2 else [0.95, 1.4])), 0.95]
     bed = None
@@ -349,8 +353,9 @@ def _bedroom(f):
         model = _obj(f, "bed", width=bed_w)
         for k in f.rng.permutation(4):
             s = ("north", "south", "east", "west")[k]
-            centre = (f.inner[0] + f.inner[2]) / 2 if s in ("north", "south") else (f.inner[1] + f.inner[3]) / 2
-            bed = f.wall(model, side=s, along=centre + f.rng.uniform(-0.3, 0.3), tries=1)
+            axis = 0 if s in ("north", "south") else 1
+            centre = (f.inner[axis] + f.inner[axis + 2]) / 2
+            bed = f.wall(model, side=s, along=centre + u(-0.3, 0.3), tries=1)
             if bed is not None:
                 break
         if bed is None:
@@ -360,7 +365,7 @@ def _bedroom(f):
     if bed is not None:
         for which in (-1, 1):
             if _chance(f, 0.6):
-                ns = f.beside(bed, _obj(f, "chest_of_drawers", width=f.rng.uniform(0.4, 0.5), height=f.rng.uniform(0.5, 0.6)), which)
+                ns = f.beside(bed, _obj(f, "chest_of_drawers", width=u(0.4, 0.5), height=u(0.5, 0.6)), which)
                 if ns is not None and _chance(f, 0.5):
                     f.on(_obj(f, "lamp", floor=False), ns)
         for _ in range(int(f.rng.integers(1, 4))):
@@ -368,7 +373,7 @@ def _bedroom(f):
         if _chance(f, 0.45):
             f.on(_obj(f, "clothes", style="pile"), bed)
     if _chance(f, 0.7):
-        f.wall(_obj(f, "cabinet", height=f.rng.uniform(1.8, 2.1), depth=f.rng.uniform(0.5, 0.6), width=f.rng.uniform(0.8, 1.6)))
+        f.wall(_obj(f, "cabinet", height=u(1.8, 2.1), depth=u(0.5, 0.6), width=u(0.8, 1.6)))
     chest = f.wall(_obj(f, "chest_of_drawers")) if _chance(f, 0.55) else None
     if chest is not None and _chance(f, 0.35):
         f.on(_obj(f, "tv_monitor", mount="stand"), chest)
@@ -386,6 +391,7 @@ def _bedroom(f):
 
 
 def _bathroom(f):
+    u = f.rng.uniform
     tub = None  # the big fixtures first, into corners, while the walls are free
     if _chance(f, 0.6):
         tub = f.corner(_obj(f, "bathtub", length=min(1.75, max(f.width, f.depth) - 0.1)))
@@ -393,7 +399,7 @@ def _bathroom(f):
         f.corner(_obj(f, "shower", ceiling_height=f.ceiling), right_to_wall=True)
     f.wall(_obj(f, "toilet"))
     if _chance(f, 0.4):
-        vanity = f.wall(_obj(f, "cabinet", height=f.rng.uniform(0.75, 0.85), depth=0.5, width=f.rng.uniform(0.6, 1.0)))
+        vanity = f.wall(_obj(f, "cabinet", height=u(0.75, 0.85), depth=0.5, width=u(0.6, 1.0)))
         if vanity is not None:
             f.on(_obj(f, "sink", on_counter=True), vanity)
             if _chance(f, 0.4):
@@ -403,17 +409,18 @@ def _bathroom(f):
     for _ in range(int(f.rng.integers(1, 3))):
         f.wall(_obj(f, "towel"), gap=0.003)
     if _chance(f, 0.3):
-        cab = f.wall(_obj(f, "cabinet", height=f.rng.uniform(0.8, 1.9), depth=0.4, width=f.rng.uniform(0.4, 0.7)))
+        cab = f.wall(_obj(f, "cabinet", height=u(0.8, 1.9), depth=0.4, width=u(0.4, 0.7)))
         if cab is not None and _chance(f, 0.5):
             f.on(_obj(f, "towel", folded=True), cab)
     if _chance(f, 0.5):
         f.corner(_obj(f, "bin"))
     if _chance(f, 0.25):
-        f.corner(_obj(f, "plant", height=f.rng.uniform(0.4, 0.9)))
+        f.corner(_obj(f, "plant", height=u(0.4, 0.9)))
     _pictures(f, 0, 1)
 
 
 def _kitchen(f):
+    u = f.rng.uniform
     counters = []
     for _ in range(2 if _chance(f, 0.6) else 1):
         for width in (3.0, 2.4, 1.8, 1.2):
@@ -429,44 +436,48 @@ def _kitchen(f):
                 length = max(w[1, 0] - w[0, 0], w[1, 1] - w[0, 1])
                 s = f.side[c]
                 along = ((w[0, 0] + w[1, 0]) / 2) if s in ("north", "south") else ((w[0, 1] + w[1, 1]) / 2)
-                f.wall(_obj(f, "cabinet", width=length * f.rng.uniform(0.5, 1.0), depth=0.35, height=0.7, bottom=1.45),
+                f.wall(_obj(f, "cabinet", width=length * u(0.5, 1.0), depth=0.35, height=0.7, bottom=1.45),
                        side=s, along=along, gap=0.003, tries=1)
             if _chance(f, 0.3):
                 f.on(_obj(f, "towel", folded=True), c)
             if _chance(f, 0.25):
-                f.on(_obj(f, "plant", height=f.rng.uniform(0.25, 0.45)), c)
+                f.on(_obj(f, "plant", height=u(0.25, 0.45)), c)
             if _chance(f, 0.15):
                 f.on(_obj(f, "tv_monitor", mount="stand"), c)
     stools = int(f.rng.integers(2, 4))
-    island = f.free(_obj(f, "counter", width=f.rng.uniform(1.2, 2.0), island=True), margin=0.9) if min(f.width, f.depth) > 3.4 else None
+    island = None
+    if min(f.width, f.depth) > 3.4:
+        island = f.free(_obj(f, "counter", width=u(1.2, 2.0), island=True), margin=0.9)
     if island is not None:
         for j in range(stools):
-            f.in_front(island, _obj(f, "stool", seat_height=f.rng.uniform(0.62, 0.72)), 0.03, offset=(j - (stools - 1) / 2) * 0.5)
+            offset = (j - (stools - 1) / 2) * 0.5  # side by side along the overhang
+            f.in_front(island, _obj(f, "stool", seat_height=u(0.62, 0.72)), 0.03, offset=offset)
     else:
         for _ in range(stools if _chance(f, 0.6) else 0):
             f.free(_obj(f, "stool"), margin=0.4)
     if _chance(f, 0.35):
-        f.table_with_chairs(_obj(f, "table", width=f.rng.uniform(0.8, 1.2), depth=f.rng.uniform(0.7, 0.9)), int(f.rng.integers(2, 5)))
+        f.table_with_chairs(_obj(f, "table", width=u(0.8, 1.2), depth=u(0.7, 0.9)), int(f.rng.integers(2, 5)))
     if _chance(f, 0.5):
-        f.wall(_obj(f, "cabinet", height=f.rng.uniform(1.8, 2.1), width=f.rng.uniform(0.5, 0.9)))
+        f.wall(_obj(f, "cabinet", height=u(1.8, 2.1), width=u(0.5, 0.9)))
     if _chance(f, 0.5):
         f.corner(_obj(f, "bin"))
     _pictures(f, 0, 1)
 
 
 def _living_room(f):
+    u = f.rng.uniform
     sofa = f.wall(_obj(f, "sofa"))
     table = None
     if sofa is not None:
         for _ in range(int(f.rng.integers(2, 5))):
             f.on(_obj(f, "cushion"), sofa)
-        table = f.in_front(sofa, _obj(f, "table", width=f.rng.uniform(0.8, 1.3), depth=f.rng.uniform(0.5, 0.7),
-                                      height=f.rng.uniform(0.38, 0.48)), f.rng.uniform(0.45, 0.6))
+        table = f.in_front(sofa, _obj(f, "table", width=u(0.8, 1.3), depth=u(0.5, 0.7),
+                                      height=u(0.38, 0.48)), u(0.45, 0.6))
         tv_side = OPPOSITE[f.side[sofa]]
     else:
         tv_side = None
     if _chance(f, 0.7):
-        stand = f.wall(_obj(f, "cabinet", height=f.rng.uniform(0.45, 0.6), width=f.rng.uniform(1.2, 1.8), depth=0.45), side=tv_side)
+        stand = f.wall(_obj(f, "cabinet", height=u(0.45, 0.6), width=u(1.2, 1.8), depth=0.45), side=tv_side)
         if stand is not None:
             f.on(_obj(f, "tv_monitor", mount="stand"), stand)
     else:
@@ -498,15 +509,16 @@ def _living_room(f):
 
 
 def _dining_room(f):
-    t = f.table_with_chairs(_obj(f, "table", width=f.rng.uniform(1.2, 2.0), depth=f.rng.uniform(0.8, 1.0)), int(f.rng.integers(4, 9)))
+    u = f.rng.uniform
+    t = f.table_with_chairs(_obj(f, "table", width=u(1.2, 2.0), depth=u(0.8, 1.0)), int(f.rng.integers(4, 9)))
     if t is not None and _chance(f, 0.5):
-        f.on(_obj(f, "vase") if _chance(f, 0.5) else _obj(f, "plant", height=f.rng.uniform(0.25, 0.4)), t)
+        f.on(_obj(f, "vase") if _chance(f, 0.5) else _obj(f, "plant", height=u(0.25, 0.4)), t)
     if _chance(f, 0.6):
-        side = f.wall(_obj(f, "chest_of_drawers", height=f.rng.uniform(0.8, 0.95), width=f.rng.uniform(1.0, 1.6)))
+        side = f.wall(_obj(f, "chest_of_drawers", height=u(0.8, 0.95), width=u(1.0, 1.6)))
         if side is not None and _chance(f, 0.5):
             f.on(_obj(f, "lamp", floor=False), side)
     if _chance(f, 0.3):
-        f.wall(_obj(f, "cabinet", height=f.rng.uniform(1.6, 2.0)))
+        f.wall(_obj(f, "cabinet", height=u(1.6, 2.0)))
     if _chance(f, 0.25):
         f.wall(_obj(f, "seating"))
     if _chance(f, 0.1):
@@ -517,7 +529,8 @@ def _dining_room(f):
 
 
 def _office(f):
-    desk = f.wall(_obj(f, "table", width=f.rng.uniform(1.1, 1.6), depth=f.rng.uniform(0.6, 0.75)))
+    u = f.rng.uniform
+    desk = f.wall(_obj(f, "table", width=u(1.1, 1.6), depth=u(0.6, 0.75)))
     if desk is not None:
         f.in_front(desk, _obj(f, "chair"), 0.05, yaw=(f.scene.yaw[desk] + 2) % 4)
         if _chance(f, 0.7):
@@ -525,27 +538,28 @@ def _office(f):
         if _chance(f, 0.3):
             f.on(_obj(f, "lamp", floor=False), desk)
     for _ in range(int(f.rng.integers(1, 3))):
-        f.wall(_obj(f, "cabinet", height=f.rng.uniform(0.7, 2.0), depth=f.rng.uniform(0.4, 0.5)))
+        f.wall(_obj(f, "cabinet", height=u(0.7, 2.0), depth=u(0.4, 0.5)))
     for _ in range(int(f.rng.integers(0, 3))):
         f.wall(_obj(f, "bookshelf_books"))
     if _chance(f, 0.4):
         if f.free(_obj(f, "gym_equipment"), margin=0.4) is None:
             f.wall(_obj(f, "gym_equipment"))
     if _chance(f, 0.3):
-        f.wall(_obj(f, "sofa", width=f.rng.uniform(1.4, 1.8))) if _chance(f, 0.5) else f.free(_obj(f, "seating"))
+        f.wall(_obj(f, "sofa", width=u(1.4, 1.8))) if _chance(f, 0.5) else f.free(_obj(f, "seating"))
     _pictures(f, 0, 2)
     if _chance(f, 0.5):
         f.corner(_obj(f, "plant"))
 
 
 def _corridor(f):
+    u = f.rng.uniform
     _pictures(f, 1, 3)
     if _chance(f, 0.3):
-        f.corner(_obj(f, "plant", height=f.rng.uniform(0.5, 1.2)))
+        f.corner(_obj(f, "plant", height=u(0.5, 1.2)))
     if _chance(f, 0.3):
         f.wall(_obj(f, "seating"))
     if _chance(f, 0.3):
-        f.wall(_obj(f, "cabinet", depth=0.35, height=f.rng.uniform(0.8, 1.1)))
+        f.wall(_obj(f, "cabinet", depth=0.35, height=u(0.8, 1.1)))
     if _chance(f, 0.3):
         long = max(f.width, f.depth)
         f.free(_obj(f, "rug", width=min(3.0, long * 0.5), depth=min(f.width, f.depth) * 0.5), margin=0.1)
@@ -564,7 +578,12 @@ def _clutter(f, n):
                 f.on(_obj(f, "vase"), support)
             continue
         model = _obj(f, kind, floor=True) if kind in ("lamp", "vase") else _obj(f, kind)
-        (f.corner(model) if _chance(f, 0.5) else f.wall(model)) if kind != "box" else f.free(model, margin=0.3)
+        if kind == "box":
+            f.free(model, margin=0.3)
+        elif _chance(f, 0.5):
+            f.corner(model)
+        else:
+            f.wall(model)
 
 
 def furnish_room(scene, room, doors, rng, cfg, ceiling) -> RoomFurnisher:

@@ -105,19 +105,22 @@ class HouseConfig:
         if any(a > b for a, b in zip(self.min_size, self.max_size)):
             raise ValueError(f"HouseConfig.min_size {self.min_size} exceeds max_size {self.max_size}")
         if not 0.05 <= self.wall_thickness <= 0.5:
-            raise ValueError(f"HouseConfig.wall_thickness must lie in [0.05, 0.5] m, got {self.wall_thickness}")
+            raise ValueError(f"HouseConfig.wall_thickness must lie in [0.05, 0.5] m, "
+                             f"got {self.wall_thickness}")
         if self.min_room_side < 1.8:
             raise ValueError(f"HouseConfig.min_room_side must be >= 1.8 m, got {self.min_room_side}")
         if min(self.min_size) < self.min_room_side:
             raise ValueError(f"HouseConfig.min_size {self.min_size} is smaller than one room "
                              f"(min_room_side {self.min_room_side})")
         if self.door_width[0] < 0.9:
-            raise ValueError(f"HouseConfig.door_width must be >= 0.9 m (the agent must fit), got {self.door_width}")
+            raise ValueError(f"HouseConfig.door_width must be >= 0.9 m (the agent must fit), "
+                             f"got {self.door_width}")
         if self.door_width[1] + 0.5 > self.min_room_side:
             raise ValueError(f"HouseConfig.door_width {self.door_width} does not fit a wall of "
                              f"min_room_side {self.min_room_side} m")
         if not 1.9 <= self.door_height < self.ceiling_height[0]:
-            raise ValueError(f"HouseConfig.door_height must lie in [1.9, ceiling_height[0]), got {self.door_height}")
+            raise ValueError(f"HouseConfig.door_height must lie in [1.9, ceiling_height[0]), "
+                             f"got {self.door_height}")
         if self.ceiling_height[0] < 2.2:
             raise ValueError(f"HouseConfig.ceiling_height must be >= 2.2 m, got {self.ceiling_height}")
         cells = [math.floor(s / self.min_room_side) for s in self.max_size]
@@ -234,10 +237,13 @@ def _house_from_arrays(d: dict, path) -> House:
         if not ok:
             raise ValueError(f"corrupt house file {os.fspath(path)!r}: {what}")
     objects = [ObjectInstance(i, str(k), int(r), np.array(b, dtype=np.float64), int(s))
-               for i, (k, r, b, s) in enumerate(zip(kinds.tolist(), d["obj_room"], d["obj_bounds"], d["obj_support"]))]
-    rooms = [Room(i, str(t), tuple(float(x) for x in rect)) for i, (t, rect) in enumerate(zip(rooms_t.tolist(), d["room_rect"]))]
+               for i, (k, r, b, s) in enumerate(zip(kinds.tolist(), d["obj_room"], d["obj_bounds"],
+                                                    d["obj_support"]))]
+    rooms = [Room(i, str(t), tuple(float(x) for x in rect))
+             for i, (t, rect) in enumerate(zip(rooms_t.tolist(), d["room_rect"]))]
     doors = [Doorway((int(a), int(b)), (float(c[0]), float(c[1])), float(w), str(n))
-             for (a, b), c, w, n in zip(need("door_rooms"), need("door_center"), need("door_width"), need("door_normal").tolist())]
+             for (a, b), c, w, n in zip(need("door_rooms"), need("door_center"), need("door_width"),
+                                        need("door_normal").tolist())]
     mesh = trimesh.Trimesh(vertices=v, faces=f, process=False, validate=False)
     return House(int(need("seed")), mesh, fi.astype(np.int32), fc, objects, rooms,
                  float(need("ceiling_height")), doors, float(need("wall_thickness")))
@@ -280,8 +286,8 @@ def _split_floor_plan(rng, cfg: HouseConfig):
                 rooms = [(0.0, 0.0, lo, H), (lo, 0.0, lo + cw, H), (lo + cw, 0.0, W, H)]
             locked = [False, True, False]
     while len(rooms) < n:
-        areas = np.array([(r[2] - r[0]) * (r[3] - r[1]) if not lk and max(r[2] - r[0], r[3] - r[1]) >= 2 * side else 0.0
-                          for r, lk in zip(rooms, locked)])
+        splittable = [not lk and max(r[2] - r[0], r[3] - r[1]) >= 2 * side for r, lk in zip(rooms, locked)]
+        areas = np.array([(r[2] - r[0]) * (r[3] - r[1]) * ok for r, ok in zip(rooms, splittable)])
         if areas.sum() == 0:
             break
         i = int(rng.choice(len(rooms), p=areas ** 2 / (areas ** 2).sum()))
@@ -364,6 +370,7 @@ def _place_doors(rng, cfg, rects, types):
         chosen.append(best)
         in_tree.update(best[:2])
     for e in adj:
+        # Extra doors make loops; bathrooms keep a single door.
         if e not in chosen and "bathroom" not in (types[e[0]], types[e[1]]) and rng.random() < cfg.extra_door_prob:
             chosen.append(e)
     doors = []
@@ -386,7 +393,9 @@ FLOORS = {"bathroom": ((215, 215, 210), (170, 180, 190), (230, 230, 230)),
           "kitchen": ((190, 185, 175), (150, 150, 150), (220, 210, 195)),
           "corridor": ((160, 120, 85), (140, 130, 120)),
           None: ((165, 125, 85), (140, 100, 65), (185, 150, 110), (125, 110, 100), (175, 165, 150))}
-EXTERIOR, JAMB, CEILING = np.array((190, 190, 190), np.uint8), np.array((245, 245, 240), np.uint8), np.array((240, 240, 238), np.uint8)
+EXTERIOR = np.array((190, 190, 190), np.uint8)
+JAMB = np.array((245, 245, 240), np.uint8)
+CEILING = np.array((240, 240, 238), np.uint8)
 
 
 def _structure(rng, cfg, rects, types, doors, H):
@@ -413,13 +422,13 @@ def _structure(rng, cfg, rects, types, doors, H):
 
     lines: dict[tuple[str, float], list[tuple[float, float]]] = {}
     for x0, y0, x1, y1 in rects:
-        for key, iv in ((("y", y0), (x0, x1)), (("y", y1), (x0, x1)), (("x", x0), (y0, y1)), (("x", x1), (y0, y1))):
-            lines.setdefault((key[0], round(key[1], 6)), []).append(iv)
+        for normal, coord, iv in (("y", y0, (x0, x1)), ("y", y1, (x0, x1)), ("x", x0, (y0, y1)), ("x", x1, (y0, y1))):
+            lines.setdefault((normal, round(coord, 6)), []).append(iv)
     eps = 1e-4
     for (normal, coord), ivs in sorted(lines.items()):
-        line_doors = [d for d in doors if d.normal == normal and abs((d.center[0] if normal == "x" else d.center[1]) - coord) < 1e-6]
-        spans = [((d.center[1] if normal == "x" else d.center[0]) - d.width / 2,
-                  (d.center[1] if normal == "x" else d.center[0]) + d.width / 2) for d in line_doors]
+        across, along_axis = (0, 1) if normal == "x" else (1, 0)
+        spans = [(d.center[along_axis] - d.width / 2, d.center[along_axis] + d.width / 2)
+                 for d in doors if d.normal == normal and abs(d.center[across] - coord) < 1e-6]
         ivs.sort()
         union = []  # merged covered intervals of this line
         for a, b in ivs:
@@ -488,11 +497,11 @@ def generate_house(seed: int, config: HouseConfig | None = None) -> House:
 
     verts, faces, colors, inst = [], [], [], []
     offset = 0
-    for v, f, c in structure:
-        verts.append(v), faces.append(f + offset), colors.append(c), inst.append(np.full(len(f), -1, np.int32))
-        offset += len(v)
-    for v, f, c, i in scene.geometry:
-        verts.append(v), faces.append(f + offset), colors.append(c), inst.append(np.full(len(f), i, np.int32))
+    for v, f, c, i in [(v, f, c, -1) for v, f, c in structure] + scene.geometry:
+        verts.append(v)
+        faces.append(f + offset)
+        colors.append(c)
+        inst.append(np.full(len(f), i, np.int32))
         offset += len(v)
     mesh = trimesh.Trimesh(vertices=np.concatenate(verts), faces=np.concatenate(faces).astype(np.int64),
                            process=False, validate=False)

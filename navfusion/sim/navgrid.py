@@ -187,7 +187,8 @@ def rasterize_band(tris: np.ndarray, origin, cell_size: float, shape, z_lo: floa
     xy = tris[:, :, :2]
     edges = np.roll(xy, -1, axis=1) - xy
     normal = np.cross(tris[:, 1] - tris[:, 0], tris[:, 2] - tris[:, 0])
-    axes = np.concatenate([np.stack([-edges[..., 1], edges[..., 0]], axis=-1), normal[:, None, :2]], axis=1)  # (T, 4, 2)
+    edge_normals = np.stack([-edges[..., 1], edges[..., 0]], axis=-1)
+    axes = np.concatenate([edge_normals, normal[:, None, :2]], axis=1)  # (T, 4, 2)
     proj = np.einsum("tpk,tak->tpa", pts, axes)                       # (T, 9, 4)
     pmin = np.where(valid[..., None], proj, np.inf).min(axis=1)
     pmax = np.where(valid[..., None], proj, -np.inf).max(axis=1)
@@ -213,7 +214,8 @@ def rasterize_floor(tris: np.ndarray, origin, cell_size: float, shape) -> np.nda
     if len(tris) == 0:
         return out
     origin = np.asarray(origin, dtype=np.float64)
-    tri, rows, cols = _bbox_pairs(tris[:, :, :2].min(axis=1), tris[:, :, :2].max(axis=1), origin, cell_size, shape)
+    xy = tris[:, :, :2]
+    tri, rows, cols = _bbox_pairs(xy.min(axis=1), xy.max(axis=1), origin, cell_size, shape)
     p = np.stack([origin[0] + (cols + 0.5) * cell_size, origin[1] + (rows + 0.5) * cell_size], axis=1)
     a, b, c = (tris[tri, k, :2] for k in range(3))
 
@@ -242,7 +244,8 @@ def solid_cells(tris: np.ndarray, origin, cell_size: float, shape, z: float) -> 
     TriangleMesh(scene=scene, vertices=tris.reshape(-1, 3).astype(np.float32),
                  indices=np.arange(3 * len(tris), dtype=np.int32).reshape(-1, 3))
     rr, cc = np.mgrid[0:R, 0:C]
-    origins = np.stack([origin[0] + (cc.ravel() + 0.5) * cell_size, origin[1] + (rr.ravel() + 0.5) * cell_size,
+    origins = np.stack([origin[0] + (cc.ravel() + 0.5) * cell_size,
+                        origin[1] + (rr.ravel() + 0.5) * cell_size,
                         np.full(R * C, z)], axis=1).astype(np.float32)
     directions = np.zeros_like(origins)
     directions[:, 2] = 1.0
@@ -267,7 +270,8 @@ def dilate(mask: np.ndarray, kernel: np.ndarray) -> np.ndarray:
         import cv2
     except ImportError:
         return ndimage.binary_dilation(mask, structure=kernel.astype(bool))
-    return cv2.dilate(mask.astype(np.uint8), kernel, borderType=cv2.BORDER_CONSTANT, borderValue=0).astype(bool)
+    out = cv2.dilate(mask.astype(np.uint8), kernel, borderType=cv2.BORDER_CONSTANT, borderValue=0)
+    return out.astype(bool)
 
 
 def largest_component(mask: np.ndarray) -> np.ndarray:
@@ -297,12 +301,14 @@ def build_navgrid(house, agent_radius: float = 0.18, agent_height: float = 0.88,
         if not (np.isfinite(v) and v > 0):
             raise ValueError(f"build_navgrid: {name} must be > 0, got {v}")
     if not 0 <= min_height < agent_height:
-        raise ValueError(f"build_navgrid: need 0 <= min_height < agent_height, got {min_height}, {agent_height}")
+        raise ValueError(f"build_navgrid: need 0 <= min_height < agent_height, "
+                         f"got {min_height}, {agent_height}")
     if cell_size > agent_radius:
         raise ValueError(f"build_navgrid: cell_size {cell_size} must not exceed agent_radius {agent_radius}")
     vertices = np.asarray(house.mesh.vertices, dtype=np.float64)
     tris = vertices[np.asarray(house.mesh.faces)]
-    origin, shape = grid_frame(np.stack([vertices[:, :2].min(axis=0), vertices[:, :2].max(axis=0)]), cell_size)
+    bounds_xy = np.stack([vertices[:, :2].min(axis=0), vertices[:, :2].max(axis=0)])
+    origin, shape = grid_frame(bounds_xy, cell_size)
     if shape[0] * shape[1] > 50_000_000:
         raise ValueError(f"build_navgrid: a {shape} grid is too large; raise cell_size ({cell_size})")
     is_structure = np.asarray(house.face_instance) < 0

@@ -231,7 +231,8 @@ def table(rng, width=None, depth=None, height=None) -> ObjectModel:
     else:
         parts += _legs(w, d, h - tt, _u(rng, 0.04, 0.07), legc, inset=_u(rng, 0.0, 0.06))
         if rng.random() < 0.5:  # apron under the top
-            parts.append(box((-w / 2 + 0.05, -d / 2 + 0.05, h - tt - 0.08), (w / 2 - 0.05, d / 2 - 0.05, h - tt), legc))
+            parts.append(box((-w / 2 + 0.05, -d / 2 + 0.05, h - tt - 0.08),
+                             (w / 2 - 0.05, d / 2 - 0.05, h - tt), legc))
     return ObjectModel("table", parts, [(-w / 2, -d / 2, w / 2, d / 2, h)])
 
 
@@ -263,7 +264,8 @@ def cabinet(rng, width=None, depth=None, height=None, bottom=0.0) -> ObjectModel
     dw = (w - 0.02 * (doors + 1)) / doors
     for k in range(doors):
         x = -w / 2 + 0.02 + k * (dw + 0.02)
-        parts.append(box((x, -d / 2, bottom + plinth + 0.02), (x + dw, -d / 2 + 0.02, bottom + h - 0.02), front))
+        parts.append(box((x, -d / 2, bottom + plinth + 0.02),
+                         (x + dw, -d / 2 + 0.02, bottom + h - 0.02), front))
         hx = x + dw - 0.05 if k == 0 and doors == 2 else x + 0.03
         hz = bottom + h * (0.5 if h > 1.2 else 0.75)
         parts.append(box((hx, -d / 2 - 0.02, hz - 0.06), (hx + 0.02, -d / 2, hz + 0.06), handle))
@@ -310,8 +312,10 @@ def bed(rng, width=None) -> ObjectModel:
     pw = (w - 0.1) / pillows
     for k in range(pillows):  # pillows belong to the bed; cushions are separate objects
         x = -w / 2 + 0.05 + k * pw
-        parts.append(box((x + 0.02, L / 2 - hb_t - 0.45, mat_top), (x + pw - 0.02, L / 2 - hb_t - 0.05, mat_top + 0.12), sheet))
-    return ObjectModel("bed", parts, [(-w / 2 + 0.05, -L / 2 + 0.05, w / 2 - 0.05, L / 2 - hb_t - 0.5, mat_top + 0.02)])
+        parts.append(box((x + 0.02, L / 2 - hb_t - 0.45, mat_top),
+                         (x + pw - 0.02, L / 2 - hb_t - 0.05, mat_top + 0.12), sheet))
+    mattress_top = (-w / 2 + 0.05, -L / 2 + 0.05, w / 2 - 0.05, L / 2 - hb_t - 0.5, mat_top + 0.02)
+    return ObjectModel("bed", parts, [mattress_top])
 
 
 def chest_of_drawers(rng, width=None, height=None) -> ObjectModel:
@@ -385,9 +389,11 @@ def toilet(rng) -> ObjectModel:
     bw, bl, sh = _u(rng, 0.34, 0.4), _u(rng, 0.45, 0.55), _u(rng, 0.38, 0.42)
     tw, td, th = _u(rng, 0.36, 0.44), _u(rng, 0.15, 0.2), _u(rng, 0.35, 0.45)
     L = bl + td
+    seat = _color(rng, WHITE + WOOD, 6)
+    by = -L / 2 + bl / 2  # bowl centre
     parts = [box((-0.12, -L / 2 + 0.1, 0.0), (0.12, L / 2 - td, sh - 0.12), ceramic),
-             frustum(0, -L / 2 + bl / 2, sh - 0.16, sh - 0.02, bw / 2 * 0.8, bw / 2, ceramic, 12, bl / bw),
-             frustum(0, -L / 2 + bl / 2, sh - 0.02, sh, bw / 2, bw / 2, _color(rng, WHITE + WOOD, 6), 12, bl / bw),
+             frustum(0, by, sh - 0.16, sh - 0.02, bw / 2 * 0.8, bw / 2, ceramic, 12, bl / bw),
+             frustum(0, by, sh - 0.02, sh, bw / 2, bw / 2, seat, 12, bl / bw),
              box((-tw / 2, L / 2 - td, 0.2), (tw / 2, L / 2, sh + th), ceramic),
              box((-tw / 2 - 0.01, L / 2 - td - 0.01, sh + th), (tw / 2 + 0.01, L / 2, sh + th + 0.03), ceramic)]
     return ObjectModel("toilet", parts)
@@ -413,8 +419,10 @@ def towel(rng, folded: bool = False) -> ObjectModel:
     c = _color(rng, BRIGHT + WHITE + FABRIC, 25)
     if folded:  # a small stack on a shelf, counter or cabinet
         w, d = _u(rng, 0.25, 0.4), _u(rng, 0.2, 0.3)
-        parts = [box((-w / 2, -d / 2, 0.05 * k), (w / 2, d / 2, 0.05 * k + 0.045),
-                     c if k % 2 == 0 else _color(rng, BRIGHT + WHITE, 25)) for k in range(int(rng.integers(1, 4)))]
+        parts = []
+        for k in range(int(rng.integers(1, 4))):
+            tone = c if k % 2 == 0 else _color(rng, BRIGHT + WHITE, 25)
+            parts.append(box((-w / 2, -d / 2, 0.05 * k), (w / 2, d / 2, 0.05 * k + 0.045), tone))
         return ObjectModel("towel", parts)
     w, L, rail_z = _u(rng, 0.4, 0.7), _u(rng, 0.45, 0.7), _u(rng, 1.0, 1.3)
     metal = _color(rng, METAL)
@@ -486,7 +494,8 @@ def counter(rng, width=None, island: bool = False) -> ObjectModel:
     d = _u(rng, 0.85, 1.0) if island else 0.6
     h, top_t, kick = _u(rng, 0.88, 0.92), 0.04, 0.1
     over = 0.25 if island else 0.03  # islands overhang on the stool side
-    body, front, top = _color(rng, WOOD + WHITE + DARK), _color(rng, WOOD + WHITE + FABRIC), _color(rng, WHITE + DARK + METAL)
+    body, front = _color(rng, WOOD + WHITE + DARK), _color(rng, WOOD + WHITE + FABRIC)
+    top = _color(rng, WHITE + DARK + METAL)
     handle = _color(rng, METAL)
     parts = [box((-w / 2 + 0.04, -d / 2 + over + 0.05, 0.0), (w / 2 - 0.04, d / 2, kick), _color(rng, DARK)),
              box((-w / 2, -d / 2 + over + 0.02, kick), (w / 2, d / 2, h - top_t), body),
@@ -497,13 +506,15 @@ def counter(rng, width=None, island: bool = False) -> ObjectModel:
         x = -w / 2 + 0.02 + k * (fw + 0.02)
         y = -d / 2 + over
         parts.append(box((x, y, kick + 0.02), (x + fw, y + 0.02, h - top_t - 0.02), front))
-        parts.append(box((x + fw / 2 - 0.06, y - 0.02, h - top_t - 0.1), (x + fw / 2 + 0.06, y, h - top_t - 0.08), handle))
+        parts.append(box((x + fw / 2 - 0.06, y - 0.02, h - top_t - 0.1),
+                         (x + fw / 2 + 0.06, y, h - top_t - 0.08), handle))
     return ObjectModel("counter", parts, [(-w / 2 + 0.02, -d / 2 + 0.02, w / 2 - 0.02, d / 2 - 0.02, h)])
 
 
 def fireplace(rng, ceiling_height: float = 2.6) -> ObjectModel:
     w, d, h = _u(rng, 1.2, 1.6), _u(rng, 0.4, 0.5), _u(rng, 1.0, 1.2)
-    stone, mantel, inside = _color(rng, ((200, 195, 185), (150, 90, 70), (120, 120, 125), (230, 225, 215))), _color(rng, WOOD + WHITE), _color(rng, DARK, 5)
+    stone = _color(rng, ((200, 195, 185), (150, 90, 70), (120, 120, 125), (230, 225, 215)))
+    mantel, inside = _color(rng, WOOD + WHITE), _color(rng, DARK, 5)
     ow, oh = w * _u(rng, 0.45, 0.6), h * _u(rng, 0.5, 0.65)
     parts = [box((-w / 2 - 0.1, -d / 2 - 0.15, 0.0), (w / 2 + 0.1, d / 2, 0.06), stone),        # hearth
              box((-w / 2, -d / 2, 0.06), (-ow / 2, d / 2, h), stone),
@@ -516,7 +527,8 @@ def fireplace(rng, ceiling_height: float = 2.6) -> ObjectModel:
              box((-ow / 4, -0.1, 0.06), (ow / 4, 0.08, 0.08), (230, 120, 40))]                  # embers
     back = d / 2
     if rng.random() < 0.5:  # chimney breast up to the ceiling; leaves a shelf in front of it
-        parts.append(box((-w / 2 + 0.1, -d / 2 + 0.1, h + 0.06), (w / 2 - 0.1, d / 2, ceiling_height - 0.005), stone))
+        parts.append(box((-w / 2 + 0.1, -d / 2 + 0.1, h + 0.06),
+                         (w / 2 - 0.1, d / 2, ceiling_height - 0.005), stone))
         back = -d / 2 + 0.1
     return ObjectModel("fireplace", parts, [(-w / 2, -d / 2 - 0.06, w / 2, back, h + 0.06)])
 
@@ -533,15 +545,21 @@ def gym_equipment(rng) -> ObjectModel:
                  box((-w / 2, L / 2 - 0.3, 1.05), (w / 2, L / 2 - 0.05, 1.1), metal),
                  box((-w * 0.3, L / 2 - 0.2, 1.2), (w * 0.3, L / 2 - 0.02, 1.4), dark)]
     elif style == 1:  # exercise bike
-        parts = [box((-0.25, -0.45, 0.0), (0.25, -0.37, 0.06), metal), box((-0.25, 0.37, 0.0), (0.25, 0.45, 0.06), metal),
-                 box((-0.04, -0.45, 0.06), (0.04, 0.45, 0.12), metal),
-                 horizontal_cylinder((-0.04, 0.22, 0.35), (0.04, 0.22, 0.35), 0.24, dark, 12),
-                 box((-0.03, -0.25, 0.12), (0.03, -0.19, 0.75), metal), box((-0.13, -0.35, 0.75), (0.13, -0.12, 0.82), pad),
-                 box((-0.03, 0.3, 0.12), (0.03, 0.36, 1.05), metal), box((-0.25, 0.28, 1.05), (0.25, 0.38, 1.09), dark)]
+        parts = [box((-0.25, -0.45, 0.0), (0.25, -0.37, 0.06), metal),   # feet
+                 box((-0.25, 0.37, 0.0), (0.25, 0.45, 0.06), metal),
+                 box((-0.04, -0.45, 0.06), (0.04, 0.45, 0.12), metal),   # frame
+                 horizontal_cylinder((-0.04, 0.22, 0.35), (0.04, 0.22, 0.35), 0.24, dark, 12),  # flywheel
+                 box((-0.03, -0.25, 0.12), (0.03, -0.19, 0.75), metal),  # seat post and seat
+                 box((-0.13, -0.35, 0.75), (0.13, -0.12, 0.82), pad),
+                 box((-0.03, 0.3, 0.12), (0.03, 0.36, 1.05), metal),     # handlebar post and bar
+                 box((-0.25, 0.28, 1.05), (0.25, 0.38, 1.09), dark)]
     else:  # weight bench with a barbell on a rack
-        parts = [box((-0.14, -0.6, 0.38), (0.14, 0.55, 0.46), pad), box((-0.1, -0.55, 0.0), (0.1, -0.45, 0.38), metal),
-                 box((-0.1, 0.3, 0.0), (0.1, 0.4, 0.38), metal), box((-0.35, 0.5, 0.0), (-0.3, 0.6, 1.15), metal),
-                 box((0.3, 0.5, 0.0), (0.35, 0.6, 1.15), metal), box((-0.45, 0.45, 0.0), (0.45, 0.65, 0.04), metal),
+        parts = [box((-0.14, -0.6, 0.38), (0.14, 0.55, 0.46), pad),      # bench pad and legs
+                 box((-0.1, -0.55, 0.0), (0.1, -0.45, 0.38), metal),
+                 box((-0.1, 0.3, 0.0), (0.1, 0.4, 0.38), metal),
+                 box((-0.35, 0.5, 0.0), (-0.3, 0.6, 1.15), metal),       # rack
+                 box((0.3, 0.5, 0.0), (0.35, 0.6, 1.15), metal),
+                 box((-0.45, 0.45, 0.0), (0.45, 0.65, 0.04), metal),
                  horizontal_cylinder((-0.7, 0.55, 1.1), (0.7, 0.55, 1.1), 0.015, metal, 6),
                  horizontal_cylinder((-0.62, 0.55, 1.1), (-0.55, 0.55, 1.1), 0.2, dark, 12),
                  horizontal_cylinder((0.55, 0.55, 1.1), (0.62, 0.55, 1.1), 0.2, dark, 12)]
@@ -565,10 +583,12 @@ def seating(rng) -> ObjectModel:
                  box((-w / 2 + 0.05, -d / 2 + 0.03, 0.0), (-w / 2 + 0.1, d / 2 - 0.03, sh - 0.05), wood),
                  box((w / 2 - 0.1, -d / 2 + 0.03, 0.0), (w / 2 - 0.05, d / 2 - 0.03, sh - 0.05), wood)]
         if rng.random() < 0.5:  # upholstered top
-            parts.append(box((-w / 2 + 0.02, -d / 2 + 0.02, sh), (w / 2 - 0.02, d / 2 - 0.02, sh + 0.06), fabric))
+            parts.append(box((-w / 2 + 0.02, -d / 2 + 0.02, sh), (w / 2 - 0.02, d / 2 - 0.02, sh + 0.06),
+                             fabric))
         return ObjectModel("seating", parts, [(-w / 2, -d / 2, w / 2, d / 2, sh)])
     r, h = _u(rng, 0.25, 0.35), _u(rng, 0.38, 0.45)  # ottoman / pouf
-    return ObjectModel("seating", [frustum(0, 0, 0, h, r, r * 0.95, fabric, 12)], [(-r * 0.6, -r * 0.6, r * 0.6, r * 0.6, h)])
+    top = (-r * 0.6, -r * 0.6, r * 0.6, r * 0.6, h)
+    return ObjectModel("seating", [frustum(0, 0, 0, h, r, r * 0.95, fabric, 12)], [top])
 
 
 def clothes(rng, style: str = "pile") -> ObjectModel:
@@ -580,19 +600,23 @@ def clothes(rng, style: str = "pile") -> ObjectModel:
         for _ in range(int(rng.integers(2, 5))):
             w, d, t = _u(rng, 0.3, 0.45), _u(rng, 0.25, 0.35), _u(rng, 0.03, 0.06)
             dx, dy = rng.uniform(-0.04, 0.04, size=2)
-            parts.append(box((-w / 2 + dx, -d / 2 + dy, z), (w / 2 + dx, d / 2 + dy, z + t), _color(rng, FABRIC + BRIGHT, 30)))
+            parts.append(box((-w / 2 + dx, -d / 2 + dy, z), (w / 2 + dx, d / 2 + dy, z + t),
+                             _color(rng, FABRIC + BRIGHT, 30)))
             z += t
         return ObjectModel("clothes", parts)
     w, d, h = _u(rng, 0.9, 1.4), 0.45, _u(rng, 1.5, 1.7)
     metal = _color(rng, METAL + DARK)
-    parts = [box((-w / 2, -d / 2, 0.0), (-w / 2 + 0.04, d / 2, 0.04), metal), box((w / 2 - 0.04, -d / 2, 0.0), (w / 2, d / 2, 0.04), metal),
-             box((-w / 2, -0.02, 0.04), (-w / 2 + 0.04, 0.02, h), metal), box((w / 2 - 0.04, -0.02, 0.04), (w / 2, 0.02, h), metal),
+    parts = [box((-w / 2, -d / 2, 0.0), (-w / 2 + 0.04, d / 2, 0.04), metal),   # feet
+             box((w / 2 - 0.04, -d / 2, 0.0), (w / 2, d / 2, 0.04), metal),
+             box((-w / 2, -0.02, 0.04), (-w / 2 + 0.04, 0.02, h), metal),       # uprights
+             box((w / 2 - 0.04, -0.02, 0.04), (w / 2, 0.02, h), metal),
              horizontal_cylinder((-w / 2 + 0.04, 0.0, h - 0.05), (w / 2 - 0.04, 0.0, h - 0.05), 0.012, metal, 6)]
     n = int(rng.integers(3, 7))
     for k in range(n):  # garments hang across the rail
         x = -w / 2 + 0.12 + k * (w - 0.24) / max(1, n - 1)
         length = _u(rng, 0.5, 1.0)
-        parts.append(box((x - 0.02, -0.2, h - 0.1 - length), (x + 0.02, 0.2, h - 0.08), _color(rng, FABRIC + BRIGHT, 30)))
+        parts.append(box((x - 0.02, -0.2, h - 0.1 - length), (x + 0.02, 0.2, h - 0.08),
+                         _color(rng, FABRIC + BRIGHT, 30)))
     return ObjectModel("clothes", parts)
 
 
@@ -635,7 +659,8 @@ def bookshelf_books(rng, width=None) -> ObjectModel:
     wood = _color(rng, WOOD + WHITE + DARK)
     t = 0.02
     shelves = max(3, int(h / 0.38))
-    parts = [box((-w / 2, -d / 2, 0.0), (-w / 2 + t, d / 2, h), wood), box((w / 2 - t, -d / 2, 0.0), (w / 2, d / 2, h), wood),
+    parts = [box((-w / 2, -d / 2, 0.0), (-w / 2 + t, d / 2, h), wood),
+             box((w / 2 - t, -d / 2, 0.0), (w / 2, d / 2, h), wood),
              box((-w / 2 + t, d / 2 - t, 0.0), (w / 2 - t, d / 2, h), wood)]
     gap = (h - t) / shelves
     for k in range(shelves + 1):
@@ -647,7 +672,8 @@ def bookshelf_books(rng, width=None) -> ObjectModel:
         while x < w / 2 - t - 0.1:  # runs of books of one colour and height
             run = min(_u(rng, 0.08, 0.3), w / 2 - t - x)
             bh = gap * _u(rng, 0.55, 0.85)
-            parts.append(box((x, -d / 2 + 0.03, z + t), (x + run, d / 2 - t - 0.01, z + t + bh), _color(rng, BRIGHT, 30)))
+            parts.append(box((x, -d / 2 + 0.03, z + t), (x + run, d / 2 - t - 0.01, z + t + bh),
+                             _color(rng, BRIGHT, 30)))
             x += run + _u(rng, 0.0, 0.1)
     return ObjectModel("bookshelf_books", parts, [(-w / 2, -d / 2, w / 2, d / 2, h)])
 
@@ -661,7 +687,8 @@ def vase(rng, floor: bool = False) -> ObjectModel:
     h = _u(rng, 0.5, 0.9) if floor else _u(rng, 0.15, 0.35)
     r = h * _u(rng, 0.18, 0.3)
     c = _color(rng, BRIGHT + WHITE + POT, 25)
-    parts = [ellipsoid((0, 0, h * 0.35), (r, r, h * 0.35), c), frustum(0, 0, h * 0.6, h, r * 0.35, r * 0.5, c, 10)]
+    parts = [ellipsoid((0, 0, h * 0.35), (r, r, h * 0.35), c),
+             frustum(0, 0, h * 0.6, h, r * 0.35, r * 0.5, c, 10)]
     return ObjectModel("vase", parts)
 
 

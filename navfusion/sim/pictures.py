@@ -56,12 +56,15 @@ def draw_top_down(ax, house, grid=None, category_set="mp3d21", episode=None, reg
     colors = category_colors(cs)
     for r in house.rooms:
         x0, y0, x1, y1 = r.rect
-        ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, facecolor=ROOM_COLORS[r.type], edgecolor="none", zorder=0))
+        ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, facecolor=ROOM_COLORS[r.type], edgecolor="none",
+                               zorder=0))
         ax.text((x0 + x1) / 2, (y0 + y1) / 2, r.type.replace("_", " "), ha="center", va="center", fontsize=8,
-                color="#333333", zorder=8, bbox=dict(boxstyle="round,pad=0.2", facecolor="white", alpha=0.7, linewidth=0))
+                color="#333333", zorder=8,
+                bbox=dict(boxstyle="round,pad=0.2", facecolor="white", alpha=0.7, linewidth=0))
     if grid is not None:
         R, C = grid.shape
-        extent = (grid.origin[0], grid.origin[0] + C * grid.cell_size, grid.origin[1], grid.origin[1] + R * grid.cell_size)
+        (ox, oy), cs_m = grid.origin, grid.cell_size
+        extent = (ox, ox + C * cs_m, oy, oy + R * cs_m)
         nav = np.zeros((R, C, 4))
         nav[grid.navigable] = (1.0, 1.0, 1.0, 0.55)
         ax.imshow(nav, origin="lower", extent=extent, interpolation="nearest", zorder=1)
@@ -82,21 +85,24 @@ def draw_top_down(ax, house, grid=None, category_set="mp3d21", episode=None, reg
         face = colors[c] if c >= 0 else CLUTTER_COLOR
         (x0, y0, _), (x1, y1, _) = o.bounds
         is_goal = o.instance_id in goals
-        ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, facecolor=face, edgecolor="red" if is_goal else "black",
-                               linewidth=2.0 if is_goal else 0.4, alpha=0.95 if c >= 0 else 0.6,
-                               zorder=4 + 0.5 * (o.support >= 0) + 2 * is_goal))
+        ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, facecolor=face,
+                               edgecolor="red" if is_goal else "black", linewidth=2.0 if is_goal else 0.4,
+                               alpha=0.95 if c >= 0 else 0.6, zorder=4 + 0.5 * (o.support >= 0) + 2 * is_goal))
     if episode is not None:
         x, y = episode.start_position
         L = 0.8
-        ax.add_patch(FancyArrow(x, y, L * math.cos(episode.start_heading), L * math.sin(episode.start_heading),
-                                width=0.08, head_width=0.35, head_length=0.3, color="crimson", zorder=9))
+        dx, dy = L * math.cos(episode.start_heading), L * math.sin(episode.start_heading)
+        ax.add_patch(FancyArrow(x, y, dx, dy, width=0.08, head_width=0.35, head_length=0.3, color="crimson",
+                                zorder=9))
         ax.plot([x], [y], "o", color="crimson", markersize=7, markeredgecolor="white", zorder=10)
-        ax.set_title(f"house {house.seed}: find a {episode.target_name} (geodesic {episode.geodesic_distance:.1f} m, "
-                     f"{len(episode.goal_instances)} goal instance(s))", fontsize=10)
+        ax.set_title(f"house {house.seed}: find a {episode.target_name} "
+                     f"(geodesic {episode.geodesic_distance:.1f} m, {len(episode.goal_instances)} goal instance(s))",
+                     fontsize=10)
     else:
         ax.set_title(f"house {house.seed}", fontsize=10)
     present = sorted(set(inst_cat[inst_cat >= 0].tolist()))
-    handles = [Patch(facecolor=colors[c], edgecolor="black", linewidth=0.4, label=cs.names[c]) for c in present]
+    handles = [Patch(facecolor=colors[c], edgecolor="black", linewidth=0.4, label=cs.names[c])
+               for c in present]
     handles.append(Patch(facecolor=CLUTTER_COLOR, alpha=0.6, label="other objects"))
     if region is not None:
         handles.append(Patch(facecolor=SUCCESS_RGBA, label=f"success region ({region.mode})"))
@@ -208,11 +214,13 @@ def save_house_pictures(seed: int, out_dir, category_set="mp3d21", episode_index
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description="Write top-down and agent-view pictures of a generated house.")
+    parser = argparse.ArgumentParser(
+        description="Write top-down and agent-view pictures of a generated house.")
     parser.add_argument("--seed", type=int, default=100_000, help="house seed (val split starts at 100000)")
     parser.add_argument("--out", default="docs", help="output folder")
     parser.add_argument("--category-set", default="mp3d21", choices=["mp3d21", "gibson6"])
-    parser.add_argument("--episode", type=int, default=None, help="episode index (default: an informative one)")
+    parser.add_argument("--episode", type=int, default=None,
+                        help="episode index (default: an informative one)")
     parser.add_argument("--mode", default="paper", choices=["paper", "habitat"], help="success mode")
     args = parser.parse_args(argv)
     t = time.perf_counter()
