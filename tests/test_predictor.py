@@ -222,16 +222,16 @@ def _brute_force_combos(instance, cell):
 @pytest.mark.parametrize("dense", [True, False])
 def test_combos_match_brute_force(dense, monkeypatch):
     if not dense:
-        monkeypatch.setattr(predictor_module, "_MAX_DENSE_KEY", 0)
+        monkeypatch.setattr(predictor_module, "_MAX_DENSE_ID", 0)
     rng = np.random.default_rng(5)
     frame = random_synthetic_frame(rng, MP3D, INTR, n_objects=10)
     pred = NoisyPredictor(MP3D)
     grid = pred._grid(120, 160)
-    combo, ids, cells, cats, counts = pred._combos(frame.instance, frame.category, int(frame.instance.max()), grid)
+    combo, ids, cells, cats, pixel = pred._combos(frame.instance, frame.category, int(frame.instance.max()), grid)
     ref_combo, ref_ids, ref_cells = _brute_force_combos(frame.instance, grid.cell)
     assert np.array_equal(combo, ref_combo) and np.array_equal(ids, ref_ids) and np.array_equal(cells, ref_cells)
     assert np.array_equal(cats[combo], frame.category.ravel())
-    assert np.array_equal(counts, np.bincount(ref_combo))
+    assert np.array_equal(combo[pixel], np.arange(len(ids)))
 
 
 def _frame(**over):
@@ -246,10 +246,9 @@ def test_bad_frames_raise():
     f = _frame()
     depth_nan = f.depth.copy()
     depth_nan[3, 4] = np.nan
-    bad_cat = f.category.copy()
-    bad_cat[0, 0] = 21
-    mixed = f.category.copy()
     inst = f.instance.copy()
+    bad_cat = np.where(inst == inst.max(), 21, f.category).astype(np.int16)  # a whole instance
+    mixed = f.category.copy()
     obj = np.argwhere(inst >= 0)[0]
     mixed[tuple(obj)] = (mixed[tuple(obj)] + 1) % 21
     cases = [
@@ -320,3 +319,53 @@ def test_speed_is_in_the_expected_range():
     # The target is well under 1 ms on one core; this loose bound only catches regressions
     # such as a per-pixel Python loop, not noise from shared machines.
     assert best < 5e-3
+
+
+# ----------------------------------------------------------------------------- calibration tools
+def test_calibration_of_the_oracle_is_perfect():
+    cal = PixelCalibration(MP3D)
+    oracle = OraclePredictor(MP3D)
+    for i in range(3):
+        f = random_synthetic_frame(np.random.default_rng(i), MP3D, INTR)
+        cal.update(oracle.predict(f), truth_labels(f, MP3D), f.depth > 0)
+    rows = [r for r in cal.per_category() if r["pixels"]]
+    assert all(r["recall"] == 1.0 and r["precision"] == 1.0 for r in rows)
+    bins, ece = cal.reliability()
+    assert ece == 0.0 and bins[-1]["share"] == 1.0 and cal.background_false_positive_rate() == 0.0
+
+
+def test_identification_scores_and_fusion_by_hand():
+    M = 2  # two goal categories, background = 2
+    probs = np.array([[0.9, 0.05, 0.05],   # goal 0 at 0.9: right
+                      [0.6, 0.3, 0.1],     # goal 0 at 0.6, truth is 1: wrong
+                      [0.1, 0.1, 0.8],     # background: not identified
+                      [0.2, 0.7, 0.1]])    # goal 1 at 0.7, truth background: wrong
+    truth = np.array([0, 1, 2, 2])
+    s = {r["tau"]: r for r in identification_scores(probs, truth, M, (0.5, 0.65, 0.85))}
+    assert (s[0.5]["identified"], s[0.5]["precision"], s[0.5]["recall"]) == (3, 1 / 3, 0.5)
+    assert (s[0.65]["identified"], s[0.65]["precision"]) == (2, 0.5)
+    assert (s[0.85]["identified"], s[0.85]["precision"], s[0.85]["recall"]) == (1, 1.0, 0.5)
+    views = np.array([[0.8, 0.1, 0.1], [0.2, 0.2, 0.6]])
+    np.testing.assert_allclose(fuse_max(views), np.array([0.8, 0.2, 0.6]) / 1.6)
+
+
+def test_synthetic_frame_geometry():
+    f = synthetic_frame([SyntheticObject(3, 0, 2.0, 0.0, 0.6, 0.8)], INTR, wall_m=4.0)
+    v, u = 119, 80  # bottom row sees the floor
+    ray_y = (v - INTR.cy) / INTR.fy
+    assert f.depth[v, u] == pytest.approx(0.88 / ray_y, rel=1e-5)
+    assert f.depth[5, 80] == pytest.approx(4.0) and f.instance[5, 80] == -1
+    centre = (int(round(INTR.cy + (0.88 - 0.4) / 2.0 * INTR.fy)), 80)  # object at mid height
+    assert f.instance[centre] == 3 and f.category[centre] == 0 and f.depth[centre] == pytest.approx(2.0)
+    ray = INTR.rays()[centre]
+    assert f.cos_incidence[centre] == pytest.approx(1.0 / np.linalg.norm(ray), rel=1e-5)  # frontal plane
+
+
+def test_calibration_report_runs(tmp_path):
+    from navfusion.sim.calibrate_predictor import main
+
+    out = tmp_path / "predictor.md"
+    main(["--synthetic", "--houses", "1", "--frames", "4", "--category-sets", "gibson6",
+          "--cost-frames", "0", "--out", str(out)])
+    text = out.read_text()
+    assert "## gibson6" in text and "ECE =" in text and "| couch |" in text

@@ -275,7 +275,7 @@ def object_views(house, grid, renderer, category_set: CategorySet, rng: np.rando
 
 def voxel_fusion_scores(views: list[View], probs: list[np.ndarray], intrinsics: Intrinsics,
                         category_set: CategorySet, n_views=(1, 2, 3, 5, 8), min_views: int = 5,
-                        voxel_m: float = 0.05) -> dict:
+                        voxel_m: float = 0.05, min_confidence: float = 0.0) -> dict:
     """Predictions of the same 3D points fused from n = 1, 2, ... views.
 
     Every valid pixel of every view is back-projected into voxels of `voxel_m`; a voxel's
@@ -294,7 +294,10 @@ def voxel_fusion_scores(views: list[View], probs: list[np.ndarray], intrinsics: 
         cell = np.floor(world / voxel_m).astype(np.int64) + (1 << 20)
         keys.append((cell[:, 0] << 42) | (cell[:, 1] << 21) | cell[:, 2])
         view_of.append(np.full(len(valid), v))
-        p_all.append(p.reshape(-1, K)[valid])
+        p = p.reshape(-1, K)[valid]
+        if min_confidence > 0:
+            p = np.where(p.max(axis=1, keepdims=True) >= min_confidence, p, 0.0)
+        p_all.append(p)
         t_all.append(truth_labels(view.frame, category_set).ravel()[valid])
     keys, view_of = np.concatenate(keys), np.concatenate(view_of)
     p_all, t_all = np.concatenate(p_all), np.concatenate(t_all)
@@ -320,7 +323,8 @@ def voxel_fusion_scores(views: list[View], probs: list[np.ndarray], intrinsics: 
             continue
         group = np.flatnonzero(np.r_[True, vox[1:] != vox[:-1]])
         fused = np.maximum.reduceat(pair_p[sel], group, axis=0)
-        fused /= fused.sum(axis=1, keepdims=True)
+        total = fused.sum(axis=1, keepdims=True)
+        fused /= np.where(total > 0, total, 1.0)
         out[n] = (fused, truth[vox[group]])
     return out
 
@@ -350,6 +354,7 @@ def calibrate(category_set: CategorySet, houses: int, random_frames: int, object
     rng = np.random.default_rng(seed)
     cal = PixelCalibration(category_set)
     fused: dict[int, list] = {}
+    fused_release: dict[int, list] = {}
     timing_frames: list[Frame] = []
     for h in range(houses):
         if synthetic:
@@ -375,18 +380,24 @@ def calibrate(category_set: CategorySet, houses: int, random_frames: int, object
             probs = [predictor.predict(v.frame, rng) for v in views]
             for n, pair in voxel_fusion_scores(views, probs, intrinsics, category_set).items():
                 fused.setdefault(n, []).append(pair)
+            for n, pair in voxel_fusion_scores(views, probs, intrinsics, category_set, min_confidence=0.8).items():
+                fused_release.setdefault(n, []).append(pair)
         timing_frames.extend(frames[:20])
         progress(f"  {category_set.name}: house {h + 1}/{houses}, {len(frames)} frames, {len(groups)} objects")
     M = category_set.num_categories
-    fusion = {n: identification_scores(np.concatenate([p for p, _ in pairs]),
-                                       np.concatenate([t for _, t in pairs]), M)
-              for n, pairs in sorted(fused.items())}
+
+    def scores(table):
+        return {n: identification_scores(np.concatenate([p for p, _ in pairs]),
+                                         np.concatenate([t for _, t in pairs]), M)
+                for n, pairs in sorted(table.items())}
+
+    fusion, fusion_release = scores(fused), scores(fused_release)
     bins, ece = cal.reliability()
     noisy = make_predictor("noisy", category_set, seed=0, **predictor_kw)
     oracle = make_predictor("oracle", category_set)
     return {"category_set": category_set, "per_category": cal.per_category(), "pairs": cal.lookalike_pairs(),
             "bins": bins, "ece": ece, "background_fp": cal.background_false_positive_rate(),
-            "fusion": fusion, "pixels": int(cal.confusion.sum()), "frames": houses * random_frames,
+            "fusion": fusion, "fusion_release": fusion_release, "pixels": int(cal.confusion.sum()), "frames": houses * random_frames,
             "objects": len(fused.get(1, [])),
             "us_noisy": time_predictor(noisy, timing_frames), "us_oracle": time_predictor(oracle, timing_frames),
             "resolution": (width, height)}
@@ -437,13 +448,47 @@ def report_section(r: dict) -> str:
               "renormalised (n = 1: a single frame). A point is identified as goal c when p_c > τ. "
               "P = precision, R = recall of goal points.", ""]
     taus = (0.5, 0.7, 0.85, 0.95)
-    lines += ["| views | " + " | ".join(f"τ={t} P | τ={t} R" for t in taus) + " |",
-              "|---|" + "---|---|" * len(taus)]
-    for n, scores in r["fusion"].items():
-        by_tau = {s["tau"]: s for s in scores}
-        cells = " | ".join(f"{_fmt(by_tau[t]['precision'], 3)} | {_fmt(by_tau[t]['recall'], 3)}" for t in taus)
-        lines.append(f"| {n} | {cells} |")
+
+    def fusion_table(table):
+        out = ["| views | " + " | ".join(f"τ={t} P | τ={t} R" for t in taus) + " |",
+               "|---|" + "---|---|" * len(taus)]
+        for n, scores in table.items():
+            by_tau = {s["tau"]: s for s in scores}
+            cells = " | ".join(f"{_fmt(by_tau[t]['precision'], 3)} | {_fmt(by_tau[t]['recall'], 3)}" for t in taus)
+            out.append(f"| {n} | {cells} |")
+        return out
+
+    lines += fusion_table(r["fusion"])
+    lines += ["", "The same points when pixels whose top probability is below 0.8 are dropped before "
+              "fusing, as the public release does:", ""]
+    lines += fusion_table(r["fusion_release"])
     return "\n".join(lines) + "\n"
+
+
+def cost_section(synthetic: bool, resolutions=((160, 120), (640, 480)), frames: int = 20) -> str:
+    """Markdown table of both predictors' cost per frame at several resolutions."""
+    lines = ["## Cost", "", "Microseconds per frame on one core (`OPENBLAS_NUM_THREADS=1`), best of 5 passes over "
+             f"{frames} frames; this machine is shared, so treat them as orders of magnitude.", "",
+             "| resolution | category set | noisy | oracle |", "|---|---|---|---|"]
+    rng = np.random.default_rng(0)
+    for W, H in resolutions:
+        intrinsics = Intrinsics.from_hfov(W, H, 79.0)
+        for name in ("mp3d21", "gibson6"):
+            cs = get_category_set(name)
+            if synthetic:
+                views = [random_synthetic_frame(rng, cs, intrinsics) for _ in range(frames)]
+            else:
+                from navfusion.sim.houses import generate_house, house_seed
+                from navfusion.sim.navgrid import build_navgrid
+                from navfusion.sim.render import EmbreeRenderer
+
+                house = generate_house(house_seed("val", 0))
+                renderer = EmbreeRenderer(house, intrinsics, cs, MIN_DEPTH_M, MAX_DEPTH_M)
+                views = [v.frame for v in random_views(house, build_navgrid(house), renderer, rng, frames)]
+            noisy = time_predictor(make_predictor("noisy", cs), views)
+            oracle = time_predictor(make_predictor("oracle", cs), views)
+            lines.append(f"| {W}x{H} | {name} | {noisy:.0f} | {oracle:.0f} |")
+    return "\n".join(lines) + "\n\n"
 
 
 INTRO = """# The noisy semantic predictor: calibration
@@ -483,6 +528,7 @@ def main(argv=None) -> None:
     parser.add_argument("--height", type=int, default=120)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--synthetic", action="store_true", help="synthetic frames instead of houses")
+    parser.add_argument("--cost-frames", type=int, default=20, help="frames per cost measurement (0: skip)")
     parser.add_argument("--out", default=os.path.join("docs", "predictor.md"))
     args = parser.parse_args(argv)
     for name in ("houses", "frames", "objects", "views", "width", "height"):
@@ -504,7 +550,8 @@ def main(argv=None) -> None:
               f"precision at 0.85: single {_fmt(by_tau.get(0.85, {}).get('precision', math.nan), 3)}, "
               f"fused {_fmt(fused.get(0.85, {}).get('precision', math.nan), 3)}; "
               f"noisy {r['us_noisy']:.0f} µs/frame, oracle {r['us_oracle']:.0f} µs/frame")
-    text = INTRO.format(args=shown, W=args.width, H=args.height) + "\n".join(sections)
+    cost = cost_section(args.synthetic, frames=args.cost_frames) if args.cost_frames > 0 else ""
+    text = INTRO.format(args=shown, W=args.width, H=args.height) + cost + "\n".join(sections)
     os.makedirs(os.path.dirname(args.out) or ".", exist_ok=True)
     with open(args.out, "w") as f:
         f.write(text)

@@ -32,7 +32,7 @@ import math
 
 import numpy as np
 
-from navfusion.sim.categories import CategorySet
+from navfusion.sim.categories import MP3D21, CategorySet
 
 # Probability that the net believes the right category in one close (<= near_m), frontal
 # view. Design targets in the range reported for RedNet / Mask R-CNN on indoor scenes, not
@@ -93,7 +93,7 @@ CLUTTER_KIND_LOOKALIKES: dict[str, dict[str, float]] = {
 UNRESEMBLING_CLUTTER = 0.25
 
 _NOISE_POOL = 8192       # rows of the precomputed standard-normal pool
-_MAX_DENSE_KEY = 1 << 18  # (instance, cell) keys up to this are compacted densely, not sorted
+_MAX_DENSE_ID = 1 << 20  # instance ids below this are compacted by counting, not sorting
 _OFF_LOGIT = -4.0        # logit of a class with no evidence (the bg baseline is 0)
 # On an object's pixels the net leans away from background even before it settles on a
 # class, so a right belief leaves little background mass for max-fusion to accumulate.
@@ -119,6 +119,20 @@ def _frame_arrays(frame):
             expected = "an integer" if kinds == "iu" else "a float"
             raise TypeError(f"frame.{name} must be {expected} array, got dtype {a.dtype}")
     return arrays
+
+
+def _check_ranges(instance: np.ndarray, depth: np.ndarray, cos_incidence: np.ndarray) -> int:
+    """Raise ValueError on impossible values; returns the largest instance id."""
+    lo_id, hi_id = int(instance.min()), int(instance.max())
+    if lo_id < -1:
+        raise ValueError(f"frame.instance ids must be >= -1 (-1 = structure), got {lo_id}")
+    d_lo, d_hi = float(depth.min()), float(depth.max())
+    if not (d_lo >= 0.0 and d_hi < math.inf):  # NaN fails too
+        raise ValueError(f"frame.depth must be finite and >= 0 metres, got range [{d_lo}, {d_hi}]")
+    c_lo, c_hi = float(cos_incidence.min()), float(cos_incidence.max())
+    if not (c_lo >= 0.0 and c_hi <= 1.0 + 1e-5):
+        raise ValueError(f"frame.cos_incidence must lie in [0, 1], got range [{c_lo}, {c_hi}]")
+    return hi_id
 
 
 def _check_categories(category: np.ndarray, M: int) -> None:
@@ -268,13 +282,13 @@ class NoisyPredictor:
                  near_m: float = 1.0, range_m: float = 3.0, grazing_exp: float = 1.0,
                  good_quality: float = 0.5, quality_exp: float = 1.0,
                  miss_share: float = 0.45, small_miss_share: float = 0.65,
-                 easy_accuracy: float = 0.97, hard_accuracy: float = 0.3, wrong_confidence: float = 0.75,
-                 lookalike_leak: float = 0.4,
-                 cell_noise: float = 0.6, far_cell_noise: float = 1.0, structure_strength: float = 5.0,
-                 false_positive_rate: float = 0.04, fp_margin: float = 0.5, fp_margin_sd: float = 1.5,
-                 clutter_confusion: float = 0.15, instance_kinds=None, cells_across: int = 20,
-                 far_depth_m: float = 5.0,
-                 floor_gradient: float = 0.06):
+                 easy_accuracy: float = 0.97, hard_accuracy: float = 0.3,
+                 wrong_confidence: float = 0.75, lookalike_leak: float = 0.4,
+                 cell_noise: float = 0.6, far_cell_noise: float = 1.0,
+                 structure_strength: float = 5.0, false_positive_rate: float = 0.04,
+                 fp_margin: float = 0.5, fp_margin_sd: float = 1.5,
+                 clutter_confusion: float = 0.15, instance_kinds=None,
+                 cells_across: int = 20, far_depth_m: float = 5.0, floor_gradient: float = 0.06):
         if not isinstance(category_set, CategorySet):
             raise TypeError(f"category_set must be a CategorySet, got {type(category_set).__name__}")
         if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
@@ -334,7 +348,7 @@ class NoisyPredictor:
         wrong[M, :M] = np.diff(clutter_cdf, prepend=0.0)
         self._wrong_cdf = np.cumsum(wrong, axis=1)
         self._wrong_cdf[:, -1] = 1.0
-        self._clutter_rows, self._clutter_resemblance = self._clutter_tables(instance_kinds, look)
+        self._clutter_rows, self._clutter_resemblance = self._clutter_tables(instance_kinds)
         # Leak rows (M + 1, M + 1): evidence the believed class b lends each look-alike j.
         self._leak = np.zeros((M + 1, M + 1), dtype=np.float32)
         row_max = look.max(axis=1, keepdims=True)
@@ -349,10 +363,10 @@ class NoisyPredictor:
             self._surface_rate[s] = SURFACE_RATE[s] if total > 0 else 0.0
         pool_rng = np.random.default_rng([self.seed, 0x5EED])
         self._noise_pool = pool_rng.standard_normal((_NOISE_POOL, M + 1), dtype=np.float32)
-        self._grids: dict[tuple[int, int], tuple] = {}
+        self._grids: dict[tuple[int, int], _CellGrid] = {}
         self._traits = np.empty((0, 3))
 
-    def _clutter_tables(self, instance_kinds, look: np.ndarray):
+    def _clutter_tables(self, instance_kinds):
         """Per instance id (plus a last row for unknown ids): the cumulative distribution
         (n + 1, M + 1) of what it is mistaken for if it is clutter, and how readily (n + 1,)."""
         kinds = self.category_set.kinds
@@ -368,8 +382,6 @@ class NoisyPredictor:
             elif kind in CLUTTER_KIND_LOOKALIKES:
                 weights = np.array([CLUTTER_KIND_LOOKALIKES[kind].get(k, 0.0) for k in kinds])
             else:
-                from navfusion.sim.categories import MP3D21
-
                 if kind not in MP3D21:
                     raise ValueError(f"unknown object kind {kind!r} in instance_kinds; expected an MP3D "
                                      f"category or one of {sorted(CLUTTER_KIND_LOOKALIKES)}")
@@ -411,39 +423,26 @@ class NoisyPredictor:
         category, instance, depth, cos_incidence = _frame_arrays(frame)
         M, K = self._M, self._M + 1
         H, W = category.shape
-        _check_categories(category, M)
-        lo_id, hi_id = int(instance.min()), int(instance.max())
-        if lo_id < -1:
-            raise ValueError(f"frame.instance ids must be >= -1 (-1 = structure), got {lo_id}")
-        d_lo, d_hi = float(depth.min()), float(depth.max())
-        if not (d_lo >= 0.0 and d_hi < math.inf):
-            raise ValueError(f"frame.depth must be finite and >= 0 metres, got range [{d_lo}, {d_hi}]")
-        c_lo, c_hi = float(cos_incidence.min()), float(cos_incidence.max())
-        if not (c_lo >= 0.0 and c_hi <= 1.0 + 1e-5):
-            raise ValueError(f"frame.cos_incidence must lie in [0, 1], got range [{c_lo}, {c_hi}]")
+        hi_id = _check_ranges(instance, depth, cos_incidence)
 
         # Combos, the (instance, noise cell) pieces all per-pixel noise is drawn for, and the
         # segments (visible instances, structure = -1) they belong to.
         grid = self._grid(H, W)
-        combo, combo_ids, combo_cell, combo_cat, combo_n = self._combos(instance, category, hi_id, grid)
-        n_combo = len(combo_ids)
-        new_seg = np.r_[True, combo_ids[1:] != combo_ids[:-1]]  # combos come sorted by id
+        combo, combo_ids, combo_cell, combo_cat, combo_pixel = self._combos(instance, category, hi_id, grid)
+        if combo_cat.min() < -1 or combo_cat.max() >= M:
+            raise ValueError(f"frame.category values must lie in [-1, {M - 1}] for {M} goal categories, "
+                             f"got range [{combo_cat.min()}, {combo_cat.max()}]")
+        new_seg = np.empty(len(combo_ids), dtype=bool)  # combos come sorted by instance id
+        new_seg[0] = True
+        np.not_equal(combo_ids[1:], combo_ids[:-1], out=new_seg[1:])
         combo_seg = np.cumsum(new_seg) - 1
         seg_start = np.flatnonzero(new_seg)
         seg_ids, seg_cat = combo_ids[seg_start], combo_cat[seg_start]
-        n_seg = len(seg_ids)
-        # View quality from each piece's own pixels (not its cell's), so that a near object
-        # in front of a far wall is judged by its own distance.
-        depth_eff = np.where(depth > 0, depth, np.float32(self.far_depth_m)).ravel()
-        d_sum = np.bincount(combo, weights=depth_eff, minlength=n_combo)
-        c_sum = np.bincount(combo, weights=cos_incidence.ravel(), minlength=n_combo)
-        combo_depth = d_sum / combo_n
-        combo_q = self._quality(combo_depth, c_sum / combo_n)
-        seg_n = np.bincount(combo_seg, weights=combo_n, minlength=n_seg)
-        seg_q = self._quality(np.bincount(combo_seg, weights=d_sum, minlength=n_seg) / seg_n,
-                              np.bincount(combo_seg, weights=c_sum, minlength=n_seg) / seg_n)
+        combo_depth, combo_q, seg_q = self._view_quality(combo, combo_pixel, combo_seg, len(seg_ids),
+                                                         depth, cos_incidence)
 
-        logits = np.full((n_seg, K), _OFF_LOGIT, dtype=np.float32)
+        # Logits: one belief row per object, copied to its combos; structure and noise per combo.
+        logits = np.full((len(seg_ids), K), _OFF_LOGIT, dtype=np.float32)
         logits[:, M] = 0.0
         is_structure = (seg_ids < 0) & (seg_cat < 0)
         objects = np.flatnonzero(~is_structure)
@@ -454,7 +453,7 @@ class NoisyPredictor:
         if len(structure_rows):
             self._structure_logits(Z, structure_rows, combo_cell[structure_rows], combo_depth[structure_rows],
                                    combo_q[structure_rows], grid, rng)
-        noise = np.take(self._noise_pool, rng.integers(0, _NOISE_POOL, n_combo), axis=0)
+        noise = np.take(self._noise_pool, rng.integers(0, _NOISE_POOL, len(Z)), axis=0)
         noise *= (self.cell_noise * (1.0 + self.far_cell_noise * (1.0 - combo_q))).astype(np.float32)[:, None]
         Z += noise
         if self.temperature != 1.0:
@@ -466,37 +465,71 @@ class NoisyPredictor:
         Z /= (Z @ np.ones(K, dtype=np.float32))[:, None]
         return np.take(Z, combo, axis=0).reshape(H, W, K)
 
+    def _view_quality(self, combo, combo_pixel, combo_seg, n_seg, depth, cos_incidence):
+        """Mean depth (m) and view quality of each combo, and the quality of each segment.
+
+        Measured on each piece's own pixels (not its cell's), so that a near object in front
+        of a far wall is judged by its own distance. Means over every other row and column
+        are as good and four times cheaper; a piece with no such pixel uses its own
+        representative pixel `combo_pixel`."""
+        H, W = depth.shape
+        n_combo = len(combo_pixel)
+        far = np.float32(self.far_depth_m)
+        sub = combo.reshape(H, W)[::2, ::2].ravel()
+        depth_sub = depth[::2, ::2]
+        n_sub = np.bincount(sub, minlength=n_combo).astype(np.float64)
+        d_sum = np.bincount(sub, weights=np.where(depth_sub > 0, depth_sub, far).ravel(), minlength=n_combo)
+        c_sum = np.bincount(sub, weights=cos_incidence[::2, ::2].ravel(), minlength=n_combo)
+        lone = np.flatnonzero(n_sub == 0)
+        if len(lone):
+            d = depth.ravel()[combo_pixel[lone]]
+            d_sum[lone] = np.where(d > 0, d, far)
+            c_sum[lone] = cos_incidence.ravel()[combo_pixel[lone]]
+            n_sub[lone] = 1.0
+        combo_depth = d_sum / n_sub
+        combo_q = self._quality(combo_depth, c_sum / n_sub)
+        seg_n = np.bincount(combo_seg, weights=n_sub, minlength=n_seg)
+        seg_q = self._quality(np.bincount(combo_seg, weights=d_sum, minlength=n_seg) / seg_n,
+                              np.bincount(combo_seg, weights=c_sum, minlength=n_seg) / seg_n)
+        return combo_depth, combo_q, seg_q
+
     def _combos(self, instance: np.ndarray, category: np.ndarray, hi_id: int, grid: "_CellGrid"):
         """Compact a frame into its (instance, noise cell) pieces, sorted by instance id then cell.
 
         Returns the combo of each pixel (H*W,) intp and per combo its instance id, cell,
-        category and pixel count. An instance must carry one category (as the renderer
-        guarantees).
+        category and one of its pixels (flat index). An instance must carry one category (as
+        the renderer guarantees); this is checked.
         """
-        key = instance.ravel().astype(np.intp)
-        key += 1
-        key *= grid.cells
-        key += grid.cell
-        size = (hi_id + 2) * grid.cells
-        if size <= _MAX_DENSE_KEY:  # a counting pass instead of a sort
-            counts = np.bincount(key, minlength=size)
-            present = np.flatnonzero(counts)
-            counts = counts[present]
-            lut = np.empty(size, dtype=np.intp)
-            lut[present] = np.arange(len(present))
-            combo = np.take(lut, key)
+        ids = instance.ravel()
+        if hi_id + 2 <= _MAX_DENSE_ID:
+            # Instance ids -> 0..n-1 with a counting pass over a table of hi_id + 2 entries,
+            # then (instance, cell) keys over n * cells entries: both tables stay small.
+            shifted = ids.astype(np.intp)
+            shifted += 1
+            present = np.flatnonzero(np.bincount(shifted))
+            lut = np.empty(hi_id + 2, dtype=np.intp)
+            lut[present] = np.arange(0, len(present) * grid.cells, grid.cells)
+            key = np.take(lut, shifted)
+            uniq_ids = present - 1
         else:
-            present, combo, counts = np.unique(key, return_inverse=True, return_counts=True)
-            combo = combo.ravel()
-        # One pixel of each combo tells its category; every other pixel must agree.
+            uniq_ids, seg = np.unique(ids, return_inverse=True)
+            key = seg.ravel() * grid.cells
+        key += grid.cell
+        size = len(uniq_ids) * grid.cells
+        seen = np.zeros(size, dtype=bool)
+        seen[key] = True
+        present = np.flatnonzero(seen)
+        lut = np.empty(size, dtype=np.intp)
+        lut[present] = np.arange(len(present))
+        combo = np.take(lut, key)
         pixel = np.empty(len(present), dtype=np.intp)
         pixel[combo] = grid.pixel_index
         flat_category = category.ravel()
         combo_cat = flat_category[pixel]
         if not np.array_equal(np.take(combo_cat, combo), flat_category):
             raise ValueError("frame.category must be constant over each instance id (one category per instance)")
-        ids, cells = np.divmod(present, grid.cells)
-        return combo, ids - 1, cells, combo_cat.astype(np.intp), counts.astype(np.float64)
+        seg, cells = np.divmod(present, grid.cells)
+        return combo, uniq_ids[seg], cells, combo_cat.astype(np.intp), pixel
 
     def _persistent_traits(self, ids: np.ndarray) -> np.ndarray:
         """(n, 3) float64 uniforms fixed per (seed, instance id): how hard a goal object is,
@@ -525,11 +558,11 @@ class NoisyPredictor:
         clutter_row = np.minimum(ids, len(self._clutter_rows) - 1)
         confusability = 2.0 * self.clutter_confusion * traits[:, 2] * self._clutter_resemblance[clutter_row]
         p_clutter = 1.0 - np.minimum(confusability * (2.0 - q), 1.0)
-        u_correct, u_wrong, u_leak, u_runner = rng.random((4, n))
+        u_correct, u_wrong, u_persist, u_leak, u_runner = rng.random((5, n))
         correct = u_correct < np.where(goal, p_goal, p_clutter)
         # Hard objects mostly drift to one fixed wrong class, clutter always resembles the
         # same thing; the errors of easy objects vary from view to view.
-        persistent = ~goal | (hard & (u_runner < 0.8))
+        persistent = ~goal | (hard & (u_persist < 0.8))
         u_wrong = np.where(persistent, traits[:, 1], u_wrong)
         wrong_cdf = np.where(goal[:, None], self._wrong_cdf[truth], self._clutter_rows[clutter_row])
         believed = np.where(correct, truth, _inverse_cdf(wrong_cdf, u_wrong))
@@ -540,7 +573,7 @@ class NoisyPredictor:
         r = np.arange(n)
         rows[r, believed] = s
         # When wrong, the truth is usually the runner-up.
-        rows[r, truth] = np.where(correct, s, s * (0.2 + 0.7 * u_leak).astype(np.float32))
+        rows[r, truth] = np.where(correct, s, s * (0.2 + 0.7 * u_runner).astype(np.float32))
         return rows
 
     def _structure_logits(self, Z, rows, cells, depth_m, q, grid, rng):
