@@ -60,6 +60,24 @@ PYBIND11_MODULE(_fusion, m) {
              py::gil_scoped_release nogil;
              return self.integrate(pp, pr, n);
            })
+      .def("integrate_depth",
+           [](PointMap& self, FloatArray depth, FloatArray probs, py::array_t<double, py::array::c_style> K,
+              py::array_t<double, py::array::c_style> T, int64_t num_samples, uint64_t seed) {
+             if (depth.ndim() != 2) throw navfusion::InputError("depth must have shape (H, W)");
+             const int64_t H = depth.shape(0), W = depth.shape(1);
+             if (probs.ndim() != 3 || probs.shape(0) != H || probs.shape(1) != W ||
+                 probs.shape(2) != self.config().num_classes)
+               throw navfusion::InputError("probs_image must have shape (H, W, num_classes)");
+             if (K.size() != 4) throw navfusion::InputError("intrinsics must be (fx, fy, cx, cy)");
+             if (T.ndim() != 2 || T.shape(0) != 4 || T.shape(1) != 4)
+               throw navfusion::InputError("pose must be a (4, 4) matrix");
+             const float* d = depth.data();
+             const float* p = probs.data();
+             const double* k = K.data();
+             const double* t = T.data();
+             py::gil_scoped_release nogil;
+             return self.integrate_depth(d, p, H, W, k, t, num_samples, seed);
+           })
       .def("insert_unmerged",
            [](PointMap& self, FloatArray points, FloatArray probs) {
              check_rows(points, 3, "points");

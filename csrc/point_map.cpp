@@ -242,6 +242,38 @@ IntegrateStats PointMap::integrate(const float* points, const float* probs, int6
   return stats;
 }
 
+IntegrateStats PointMap::integrate_depth(const float* depth, const float* probs, int64_t H, int64_t W,
+                                         const double* K, const double* T, int64_t num_samples,
+                                         uint64_t seed) {
+  if (H < 1 || W < 1) throw InputError("depth must have at least one pixel");
+  if (num_samples < 0) throw InputError("num_samples must be >= 0");
+  if (!(K[0] > 0.0) || !(K[1] > 0.0) || !std::isfinite(K[2]) || !std::isfinite(K[3]))
+    throw InputError("intrinsics must be finite with positive focal lengths");
+  for (int i = 0; i < 16; ++i)
+    if (!std::isfinite(T[i])) throw InputError("pose must be a finite 4x4 matrix");
+  std::vector<int32_t> valid;
+  valid.reserve(size_t(H * W));
+  for (int64_t i = 0; i < H * W; ++i)
+    if (depth[i] > 0.0f && depth[i] <= std::numeric_limits<float>::max()) valid.push_back(int32_t(i));
+  // Partial Fisher-Yates: the first k entries become a uniform random k-sample, in random order.
+  SplitMix64 rng{seed};
+  const int64_t k = std::min<int64_t>(num_samples, int64_t(valid.size()));
+  for (int64_t i = 0; i < k; ++i) {
+    const int64_t j = i + int64_t(rng.below(uint64_t(valid.size() - i)));
+    std::swap(valid[i], valid[j]);
+  }
+  std::vector<float> pts(size_t(k) * 3), rows(size_t(k) * M_);
+  for (int64_t r = 0; r < k; ++r) {
+    const int64_t pix = valid[r], v = pix / W, u = pix % W;
+    const double z = depth[pix];
+    const double xc = (double(u) - K[2]) / K[0] * z, yc = (double(v) - K[3]) / K[1] * z;
+    for (int a = 0; a < 3; ++a)
+      pts[r * 3 + a] = float(T[a * 4] * xc + T[a * 4 + 1] * yc + T[a * 4 + 2] * z + T[a * 4 + 3]);
+    std::memcpy(&rows[size_t(r) * M_], probs + pix * M_, sizeof(float) * M_);
+  }
+  return integrate(pts.data(), rows.data(), k);
+}
+
 void PointMap::insert_unmerged(const float* points, const float* probs, int64_t n) {
   validate(points, probs, n);
   if (size() + n > cfg_.max_points)

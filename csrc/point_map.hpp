@@ -72,6 +72,15 @@ class PointMap {
   // a positive sum). Validates everything before changing anything.
   IntegrateStats integrate(const float* points, const float* probs, int64_t n);
 
+  // Back-projects `num_samples` valid pixels (depth > 0 and finite), drawn without replacement
+  // in a random order fixed by `seed`, of an H x W planar depth image (metres) with a pinhole
+  // camera (fx, fy, cx, cy; pixel centres at integers) and a row-major 4x4 camera-to-world
+  // pose (OpenCV camera axes), and integrates them with their rows of `probs` (H*W*M) in the
+  // drawn order. Fewer valid pixels: all of them, in a random order.
+  IntegrateStats integrate_depth(const float* depth, const float* probs, int64_t H, int64_t W,
+                                 const double* intrinsics, const double* pose, int64_t num_samples,
+                                 uint64_t seed);
+
   // Adds the points of a saved map verbatim: rows must be normalised and points at least
   // merge_radius apart (checked; on failure a partly filled map is left, so use a fresh map).
   void insert_unmerged(const float* points, const float* probs, int64_t n);

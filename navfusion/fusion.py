@@ -40,6 +40,16 @@ class IntegrateStats:
     fused: int
 
 
+def _float32_image(a, ndim: int, name: str) -> np.ndarray:
+    if not isinstance(a, np.ndarray):
+        raise TypeError(f"{name} must be a numpy array, got {type(a).__name__}")
+    if a.dtype != np.float32:
+        raise TypeError(f"{name} must be float32, got {a.dtype}")
+    if a.ndim != ndim:
+        raise ValueError(f"{name} must have {ndim} dimensions, got shape {a.shape}")
+    return np.ascontiguousarray(a)
+
+
 def _float32_rows(a, cols: int, name: str) -> np.ndarray:
     if not isinstance(a, np.ndarray):
         raise TypeError(f"{name} must be a numpy array, got {type(a).__name__}")
@@ -135,43 +145,42 @@ class PointMap:
                         pose: np.ndarray, num_samples: int = 512, seed=None) -> IntegrateStats:
         """Back-projects a depth image and fuses `num_samples` valid pixels drawn at random.
 
-        depth: (H, W) float32 planar depth in metres (<= 0 or non-finite = invalid).
-        probs_image: (H, W, M) float32 per-pixel probabilities.
-        intrinsics: `navfusion.camera.Intrinsics` or (fx, fy, cx, cy).
+        depth: (H, W) float32 planar depth in metres (<= 0 or non-finite = invalid pixel).
+        probs_image: (H, W, M) float32 per-pixel probabilities (validated like `integrate`
+            for the drawn pixels).
+        intrinsics: `navfusion.camera.Intrinsics` or (fx, fy, cx, cy) (pixel centres at
+            integer coordinates).
         pose: (4, 4) camera-to-world transform (OpenCV camera axes: x right, y down, z forward).
-        num_samples: pixels drawn without replacement among the valid ones (paper: 512); all
-            valid pixels when fewer. seed: int or `np.random.Generator`.
+        num_samples: pixels drawn without replacement among the valid ones (paper: 512), fused
+            in the drawn order; all valid pixels when fewer.
+        seed: int in [0, 2^64) or a `np.random.Generator` (one draw from it); None = random.
+        The sampling and back-projection run in C++ (a partial Fisher-Yates shuffle).
         """
-        depth = np.asarray(depth)
-        if depth.ndim != 2:
-            raise ValueError(f"depth must have shape (H, W), got {depth.shape}")
-        H, W = depth.shape
-        probs_image = np.asarray(probs_image)
-        if probs_image.shape != (H, W, self.num_classes):
-            raise ValueError(f"probs_image must have shape {(H, W, self.num_classes)}, "
+        depth = _float32_image(depth, 2, "depth")
+        probs_image = _float32_image(probs_image, 3, "probs_image")
+        if probs_image.shape != depth.shape + (self.num_classes,):
+            raise ValueError(f"probs_image must have shape {depth.shape + (self.num_classes,)}, "
                              f"got {probs_image.shape}")
-        pose = np.asarray(pose, dtype=np.float64)
+        pose = np.ascontiguousarray(pose, dtype=np.float64)
         if pose.shape != (4, 4) or not np.all(np.isfinite(pose)):
             raise ValueError("pose must be a finite (4, 4) camera-to-world matrix")
         if isinstance(intrinsics, Intrinsics):
-            fx, fy, cx, cy = intrinsics.fx, intrinsics.fy, intrinsics.cx, intrinsics.cy
+            K = intrinsics.as_array()
         else:
-            fx, fy, cx, cy = (float(v) for v in intrinsics)
-        if not (fx > 0 and fy > 0):
-            raise ValueError(f"focal lengths must be positive, got fx={fx}, fy={fy}")
+            K = np.asarray(intrinsics, dtype=np.float64).reshape(-1)
+        if K.shape != (4,) or not np.all(np.isfinite(K)) or not (K[0] > 0 and K[1] > 0):
+            raise ValueError(f"intrinsics must be finite (fx, fy, cx, cy) with fx, fy > 0, got {K}")
         if int(num_samples) < 0:
             raise ValueError(f"num_samples must be >= 0, got {num_samples}")
-        rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
-        with np.errstate(invalid="ignore"):
-            valid = np.flatnonzero((depth > 0) & np.isfinite(depth))
-        if len(valid) > num_samples:
-            valid = rng.choice(valid, size=int(num_samples), replace=False)
-        v, u = np.divmod(valid, W)
-        z = depth.reshape(-1)[valid].astype(np.float64)
-        cam = np.stack([(u - cx) / fx * z, (v - cy) / fy * z, z], axis=1)
-        world = cam @ pose[:3, :3].T + pose[:3, 3]
-        probs = probs_image.reshape(-1, self.num_classes)[valid]
-        return self.integrate(world.astype(np.float32), np.ascontiguousarray(probs, dtype=np.float32))
+        if isinstance(seed, np.random.Generator):
+            seed = int(seed.integers(0, 2**63))
+        elif seed is None:
+            seed = int(np.random.default_rng().integers(0, 2**63))
+        elif not 0 <= int(seed) < 2**64:
+            raise ValueError(f"seed must be in [0, 2^64), got {seed}")
+        s = self._core.integrate_depth(depth, probs_image, np.ascontiguousarray(K), pose,
+                                       int(num_samples), int(seed))
+        return IntegrateStats(int(s.inserted), int(s.fused))
 
     def clear(self) -> None:
         """Removes every point (keeps the configuration)."""

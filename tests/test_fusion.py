@@ -342,3 +342,38 @@ def test_nbytes_grows_and_is_small_per_point():
     pts = stream("surface", 11, 20000) * np.float32(4.0)  # 4 m x 4 m of wall and floor
     m.integrate(pts, random_probs(np.random.default_rng(11), len(pts), m=21))
     assert 0 < m.nbytes / len(m) < 400
+
+
+def test_integrate_depth_takes_every_valid_pixel_exactly():
+    from navfusion.camera import Intrinsics, backproject, camera_to_world
+
+    rng = np.random.default_rng(3)
+    intr = Intrinsics.from_hfov(16, 12, 79.0)
+    depth = rng.uniform(0.5, 4.0, (12, 16)).astype(np.float32)
+    depth[0, :4] = [0.0, np.nan, np.inf, -1.0]  # invalid pixels are skipped, not errors
+    probs = random_probs(rng, 12 * 16).reshape(12, 16, M)
+    pose = camera_to_world(0.3, -1.2, 0.7, 0.88, tilt=0.2)
+    m = PointMap(M, merge_radius=1e-4)
+    s = m.integrate_depth(depth, probs, intr, pose, num_samples=10_000, seed=5)
+    assert s.inserted == 12 * 16 - 4
+    want = backproject(np.nan_to_num(depth, posinf=0.0), intr, pose).reshape(-1, 3)[4:]
+    got = m.positions
+    order = np.lexsort(got.T)
+    np.testing.assert_allclose(got[order], want[np.lexsort(want.T)], atol=1e-5)
+
+
+def test_integrate_depth_bad_pixel_probs_leave_map_unchanged():
+    from navfusion.camera import Intrinsics, camera_to_world
+
+    intr = Intrinsics.from_hfov(8, 6, 79.0)
+    m = PointMap(M)
+    m.integrate(stream("uniform", 1, 100), random_probs(np.random.default_rng(1), 100))
+    snap = snapshot(m)
+    depth = np.full((6, 8), 2.0, np.float32)
+    probs = np.ones((6, 8, M), np.float32)
+    probs[3, 3] = np.nan
+    with pytest.raises(ValueError):
+        m.integrate_depth(depth, probs, intr, camera_to_world(0, 0, 0, 0.88), num_samples=48, seed=0)
+    with pytest.raises(TypeError):
+        m.integrate_depth(depth.astype(np.float64), probs, intr, camera_to_world(0, 0, 0, 0.88))
+    assert_unchanged(m, snap)
