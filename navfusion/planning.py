@@ -47,6 +47,7 @@ STOP, MOVE_FORWARD, TURN_LEFT, TURN_RIGHT = 0, 1, 2, 3
 ACTION_NAMES = ("STOP", "MOVE_FORWARD", "TURN_LEFT", "TURN_RIGHT")
 
 _NEIGHBOURS = ((-1, 0), (1, 0), (0, -1), (0, 1), (-1, -1), (-1, 1), (1, -1), (1, 1))
+_STEPS = tuple((dr, dc, math.hypot(dr, dc)) for dr, dc in _NEIGHBOURS)
 
 
 @dataclass(frozen=True)
@@ -81,7 +82,7 @@ class _Plan:
     r0: int
     c0: int
     dist: np.ndarray        # (h, w) float64 cells to the approach region, inf = not reached
-    descent: np.ndarray     # (h * w,) intp: the neighbour (flat crop index) one step downhill
+    down: dict              # flat crop index -> the neighbour one step downhill (filled lazily)
     domain: np.ndarray      # (h, w) bool cells the field could use
     traversable: np.ndarray  # (h, w) bool the map's traversability when planned
     goals: np.ndarray       # (K, 2) int64 the goal cells planned for
@@ -89,6 +90,7 @@ class _Plan:
     fallback: bool          # the goal is unreachable: the field leads to a stand-in cell
     step: int
     marks_version: int
+    marks_removed: int      # how many times marks had been removed when planned
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -101,10 +103,9 @@ class FMMPlanner:
     step_size_m, turn_angle_deg: the agent's MOVE_FORWARD distance and turn angle.
     cell_size_m: the map's cell size. goal_tolerance_m: how close (Euclidean, from the agent's
     cell to a goal cell) counts as reached. replan: False recomputes the field every step.
-    replan_every: also recompute after this many steps (None: never just for age).
-    crop_margin_m: the crop around the agent and the goals the field is first solved on; when
-    that leaves the goal unreachable the crop grows to cover every blocked cell, which is exact
-    (outside it all cells are free). collision_threshold_m: a forward move shorter than this is
+    replan_every: also recompute after this many steps (None: never just for age). The field is
+    solved on the smallest crop that holds the agent, the goal and every blocked cell, which is
+    exact (outside it all cells are free). collision_threshold_m: a forward move shorter than this is
     a collision (None: half a step). collision_memory_steps: how long a collision mark lasts
     (None: until `reset`). untrap_after: blocked forward moves in a row before the escape turn.
     agent_radius_m: the agent's radius, for the region a collision blocks.
@@ -116,7 +117,7 @@ class FMMPlanner:
 
     def __init__(self, step_size_m: float = 0.25, turn_angle_deg: float = 30.0,
                  cell_size_m: float = 0.05, goal_tolerance_m: float = 0.5, replan: bool = True,
-                 replan_every: int | None = None, crop_margin_m: float = 2.0,
+                 replan_every: int | None = None, replan_horizon_m: float | None = None,
                  collision_threshold_m: float | None = None,
                  collision_memory_steps: int | None = None, untrap_after: int = 3,
                  agent_radius_m: float = 0.18, unreachable_tolerance_m: float = 0.9):
@@ -126,10 +127,12 @@ class FMMPlanner:
                 raise ValueError(f"{name} must be a positive finite number, got {value!r}")
         if not turn_angle_deg < 180:
             raise ValueError(f"turn_angle_deg must be below 180, got {turn_angle_deg!r}")
-        for name, value in (("goal_tolerance_m", goal_tolerance_m), ("crop_margin_m", crop_margin_m),
+        for name, value in (("goal_tolerance_m", goal_tolerance_m),
                             ("unreachable_tolerance_m", unreachable_tolerance_m)):
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
                 raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+        if replan_horizon_m is not None and not (math.isfinite(replan_horizon_m) and replan_horizon_m > 0):
+            raise ValueError(f"replan_horizon_m must be None or a positive number, got {replan_horizon_m!r}")
         for name, value in (("replan_every", replan_every),
                             ("collision_memory_steps", collision_memory_steps)):
             if value is not None and (isinstance(value, bool) or int(value) != value or value < 1):
@@ -151,20 +154,26 @@ class FMMPlanner:
         self.unreachable_tolerance_m = float(unreachable_tolerance_m)
         self.replan = bool(replan)
         self.replan_every = replan_every
-        self.crop_margin_m = float(crop_margin_m)
+        self.replan_horizon_m = None if replan_horizon_m is None else float(replan_horizon_m)
+        self._horizon_cells = math.inf if replan_horizon_m is None else replan_horizon_m / cell_size_m
         self.collision_threshold_m = float(collision_threshold_m)
         self.collision_memory_steps = collision_memory_steps
         self.untrap_after = int(untrap_after)
         self.agent_radius_m = float(agent_radius_m)
         self._step_cells = self.step_size_m / self.cell_size_m
         self._tol_cells = self.goal_tolerance_m / self.cell_size_m
+        # Counters over the planner's life (not cleared by reset), for benchmarks and logs.
+        self.stats = {"steps": 0, "replans": 0, "fmm_solves": 0, "fmm_retries": 0, "fmm_seconds": 0.0,
+                      "collisions": 0, "untraps": 0, "replan_reasons": {}}
         self.reset()
 
     def reset(self) -> None:
-        """Forget the plan, the collision marks and the motion history (new episode)."""
+        """Forget the plan, the collision marks and the motion history (new episode); `stats`
+        keeps counting."""
         self._plan: _Plan | None = None
         self._marks: list[tuple[np.ndarray, int]] = []
         self._marks_version = 0
+        self._marks_removed = 0
         self._previous: tuple[float, float, float, int] | None = None
         self._blocked_in_a_row = 0
         self._script: deque[int] = deque()
@@ -172,8 +181,6 @@ class FMMPlanner:
         self._step = 0
         self._last_distance = math.inf
         self.path_cells = np.zeros((0, 2), dtype=np.int64)
-        self.stats = {"steps": 0, "replans": 0, "fmm_solves": 0, "fmm_seconds": 0.0,
-                      "collisions": 0, "untraps": 0, "replan_reasons": {}}
 
     # ------------------------------------------------------------------- act
     def act(self, traversable: np.ndarray, agent_cell, agent_heading: float, goal_cells,
@@ -244,6 +251,7 @@ class FMMPlanner:
             # only guess where the obstacle was), so forget them and plan once more.
             self._marks = []
             self._marks_version += 1
+            self._marks_removed += 1
             self._plan = plan = self._make_plan(trav, goals, ai, "boxed in")
             replanned = True
             path = self._trace(plan, ai)
@@ -315,6 +323,7 @@ class FMMPlanner:
         if len(keep) != len(self._marks):
             self._marks = keep
             self._marks_version += 1
+            self._marks_removed += 1
 
     # -------------------------------------------------------------- planning
     def _replan_reason(self, trav, goals, ai) -> str | None:
@@ -363,32 +372,49 @@ class FMMPlanner:
         self.stats["replans"] += 1
         reasons = self.stats["replan_reasons"]
         reasons[reason] = reasons.get(reason, 0) + 1
-        R, C = trav.shape
-        m = int(math.ceil(self.crop_margin_m / self.cell_size_m)) + int(math.ceil(self._tol_cells))
-        lo = np.minimum(goals.min(axis=0), ai)
-        hi = np.maximum(goals.max(axis=0), ai)
-        crop = (max(0, lo[0] - m), min(R, hi[0] + m + 1), max(0, lo[1] - m), min(C, hi[1] + m + 1))
-        plan = self._solve(trav, goals, ai, crop)
-        if plan.fallback:
-            # Outside the bounding box of the blocked cells every cell is free, so a crop
-            # that covers it (plus a free ring) admits every shortest path.
-            blocked = ~trav
-            rows = np.flatnonzero(blocked.any(axis=1))
-            cols = np.flatnonzero(blocked.any(axis=0))
-            big = list(crop)
-            if rows.size:
-                big = [min(big[0], rows[0] - 2), max(big[1], rows[-1] + 3),
-                       min(big[2], cols[0] - 2), max(big[3], cols[-1] + 3)]
-            for flat, _ in self._marks:
-                if flat.size:
-                    big = [min(big[0], flat.min() // C - 2), max(big[1], flat.max() // C + 3),
-                           min(big[2], int((flat % C).min()) - 2), max(big[3], int((flat % C).max()) + 3)]
-            big = (max(0, int(big[0])), min(R, int(big[1])), max(0, int(big[2])), min(C, int(big[3])))
-            if big != crop:
-                plan = self._solve(trav, goals, ai, big)
-        return plan
+        # The map only gains obstacles and marks only accumulate (until one is removed), so a
+        # goal found unreachable on an exact crop stays unreachable: skip straight to the
+        # stand-in cell instead of solving for the goal again.
+        prev = self._plan
+        known_unreachable = (prev is not None and prev.fallback
+                             and prev.marks_removed == self._marks_removed
+                             and prev.goals.shape == goals.shape and np.array_equal(prev.goals, goals))
+        # Replanning for the same goal: the agent's distance can only have grown, and cells
+        # farther from the goal than the agent do not matter, so the march may stop a little
+        # beyond the old distance (the field inside is the same; retried in full if short).
+        band = None
+        if prev is not None and not prev.fallback and prev.goals.shape == goals.shape \
+                and np.array_equal(prev.goals, goals):
+            r, c = ai[0] - prev.r0, ai[1] - prev.c0
+            if 0 <= r < prev.shape[0] and 0 <= c < prev.shape[1] and math.isfinite(prev.dist[r, c]):
+                band = float(prev.dist[r, c]) + 60.0
+        return self._solve(trav, goals, ai, self._exact_crop(trav, goals, ai),
+                           known_unreachable=known_unreachable, band=band)
 
-    def _solve(self, trav, goals, ai, crop) -> _Plan:
+    def _exact_crop(self, trav, goals, ai) -> tuple[int, int, int, int]:
+        """(row0, row1, col0, col1): the agent, the goal's approach region and every blocked
+        cell (map or collision mark), plus a ring of free cells. Outside the blocked cells'
+        bounding box every cell is free, so any path leaving the crop can be rerouted along
+        its free ring at no extra length: the field on the crop is the field on the map."""
+        R, C = trav.shape
+        pad = int(math.ceil(self._tol_cells)) + 2
+        lo = np.minimum(goals.min(axis=0) - pad, np.array(ai) - pad)
+        hi = np.maximum(goals.max(axis=0) + pad + 1, np.array(ai) + pad + 1)
+        box = [lo[0], hi[0], lo[1], hi[1]]
+        rows = np.flatnonzero(~trav.all(axis=1))
+        if rows.size:
+            cols = np.flatnonzero(~trav.all(axis=0))
+            box = [min(box[0], rows[0] - 2), max(box[1], rows[-1] + 3),
+                   min(box[2], cols[0] - 2), max(box[3], cols[-1] + 3)]
+        for flat, _ in self._marks:
+            if flat.size:
+                rr, cc = flat // C, flat % C
+                box = [min(box[0], rr.min() - 2), max(box[1], rr.max() + 3),
+                       min(box[2], cc.min() - 2), max(box[3], cc.max() + 3)]
+        return (max(0, int(box[0])), min(R, int(box[1])), max(0, int(box[2])), min(C, int(box[3])))
+
+    def _solve(self, trav, goals, ai, crop, known_unreachable: bool = False,
+               band: float | None = None) -> _Plan:
         """Distance field to the goal's approach region on one crop (or, when that cannot be
         reached, to the reachable cell nearest to the goal)."""
         r0, r1, c0, c1 = crop
@@ -404,20 +430,25 @@ class FMMPlanner:
         g = goals - (r0, c0)
         g = g[(g[:, 0] >= 0) & (g[:, 0] < h) & (g[:, 1] >= 0) & (g[:, 1] < w)]
         zone = _near(g, (h, w), self._tol_cells)
-        approach = domain & zone
-        dist = self._fmm(domain, approach)
-        fallback = not math.isfinite(dist[a])
+        dist = None
+        if not known_unreachable:
+            dist = self._fmm(domain, domain & zone, band)
+            if band is not None and not math.isfinite(dist[a]):
+                self.stats["fmm_retries"] += 1
+                dist = self._fmm(domain, domain & zone)
+        fallback = dist is None or not math.isfinite(dist[a])
         if fallback:
             target = _nearest_reachable(domain, a, g)
             approach = np.zeros_like(domain)
             approach[target] = True
             dist = self._fmm(domain, approach)
-        return _Plan(r0, c0, dist, _descent(dist), domain, trav_crop, goals.copy(), zone,
-                     fallback, self._step, self._marks_version)
+        return _Plan(r0, c0, dist, {}, domain, trav_crop, goals.copy(), zone, fallback,
+                     self._step, self._marks_version, self._marks_removed)
 
-    def _fmm(self, domain: np.ndarray, approach: np.ndarray) -> np.ndarray:
+    def _fmm(self, domain: np.ndarray, approach: np.ndarray, band: float | None = None) -> np.ndarray:
         """(h, w) float64 geodesic distance in cells from `approach` through `domain`; inf
-        where it cannot be reached (and everywhere when `approach` is empty)."""
+        where it cannot be reached (and everywhere when `approach` is empty), or lies farther
+        than `band` cells when that is given."""
         import skfmm
 
         if not approach.any():
@@ -427,7 +458,7 @@ class FMMPlanner:
         t = time.perf_counter()
         phi = np.ma.MaskedArray(np.where(approach, 0.0, 1.0), mask=~domain)
         try:
-            dist = skfmm.distance(phi, dx=1.0)
+            dist = skfmm.distance(phi, dx=1.0, narrow=0.0 if band is None else float(band))
         except ValueError:  # skfmm: "no zero contour" and friends
             dist = np.ma.masked_all(domain.shape)
         self.stats["fmm_solves"] += 1
@@ -448,10 +479,12 @@ class FMMPlanner:
         i = r * w + c
         if not math.isfinite(plan.dist.flat[i]):
             return None
-        descent = plan.descent
+        down, dist = plan.down, memoryview(plan.dist.reshape(-1))
         path = [i]
         for _ in range(h * w):
-            j = int(descent[i])
+            j = down.get(i)
+            if j is None:
+                j = down[i] = _downhill(dist, i, h, w)
             if j == i:
                 break
             path.append(j)
@@ -459,8 +492,12 @@ class FMMPlanner:
         return np.asarray(path, dtype=np.intp)
 
     def _path_changed(self, plan: _Plan, trav, path) -> bool:
-        """Whether a cell on or next to the remaining path changed in the map since planning."""
+        """Whether a cell on or next to the remaining path (its first `replan_horizon_m`, if
+        set) changed in the map since planning."""
         h, w = plan.shape
+        if self.replan_horizon_m is not None and len(path) > 1:
+            step = np.where((np.diff(path) % w == 0) | (np.abs(np.diff(path)) == 1), 1.0, math.sqrt(2))
+            path = path[:1 + int(np.searchsorted(np.cumsum(step), self._horizon_cells, side="right"))]
         rr = (path // w)[:, None] + np.array([0, -1, 1, 0, 0])
         cc = (path % w)[:, None] + np.array([0, 0, 0, -1, 1])
         ok = (rr >= 0) & (rr < h) & (cc >= 0) & (cc < w)
@@ -571,29 +608,27 @@ def _nearest_reachable(domain: np.ndarray, a, goals: np.ndarray) -> tuple[int, i
     return (k // domain.shape[1], k % domain.shape[1])
 
 
-def _descent(dist: np.ndarray) -> np.ndarray:
-    """(h * w,) intp: for each cell the 8-neighbour with the steepest descent of `dist` (itself
-    where none is lower). Diagonal steps need both side cells reachable, so paths never slip
-    between two blocked cells that touch at a corner."""
-    h, w = dist.shape
-    padded = np.full((h + 2, w + 2), np.inf)
-    padded[1:-1, 1:-1] = dist
-    finite = np.isfinite(padded)
-    best = np.zeros((h, w))
-    index = np.arange(h * w, dtype=np.intp).reshape(h, w)
-    choice = index
-    here = np.where(np.isfinite(dist), dist, -np.inf)  # unreachable cells never move
-    with np.errstate(invalid="ignore"):
-        for dr, dc in _NEIGHBOURS:
-            there = padded[1 + dr:1 + dr + h, 1 + dc:1 + dc + w]
-            slope = (here - there) / math.hypot(dr, dc)
-            if dr and dc:
-                sides = finite[1 + dr:1 + dr + h, 1:-1] & finite[1:-1, 1 + dc:1 + dc + w]
-                slope = np.where(sides, slope, -np.inf)
-            better = slope > best
-            best = np.where(better, slope, best)
-            choice = np.where(better, index + (dr * w + dc), choice)
-    return choice.ravel()
+def _downhill(dist, i: int, h: int, w: int) -> int:
+    """The 8-neighbour of flat cell `i` with the steepest descent of `dist` (a flat float64
+    memoryview of an (h, w) field, inf = unreachable), or `i` itself where none is lower.
+    A diagonal step needs both side cells reachable, so paths never slip between two blocked
+    cells that touch at a corner. Ties go to the first neighbour in `_NEIGHBOURS`."""
+    r, c = divmod(i, w)
+    here = dist[i]
+    best, choice = 0.0, i
+    inf = math.inf
+    for dr, dc, length in _STEPS:
+        rr, cc = r + dr, c + dc
+        if rr < 0 or rr >= h or cc < 0 or cc >= w:
+            continue
+        j = i + dr * w + dc
+        there = dist[j]
+        if there == inf or (dr and dc and (dist[i + dr * w] == inf or dist[i + dc] == inf)):
+            continue
+        slope = (here - there) / length
+        if slope > best:
+            best, choice = slope, j
+    return choice
 
 
 def _line_free(plan: _Plan, start, end) -> bool:

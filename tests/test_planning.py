@@ -362,7 +362,7 @@ def test_reset_forgets_plan_and_marks():
     planner.act(trav, (80.0, 40.0), 0.0, goal, True)
     assert planner._marks
     planner.reset()
-    assert not planner._marks and planner.stats["steps"] == 0
+    assert not planner._marks and planner.stats["steps"] == 2  # stats keep counting
     assert planner.act(trav, (80.0, 40.0), 0.0, goal, True).replanned
 
 
