@@ -58,13 +58,12 @@ def camera_to_world(x: float, y: float, heading: float, height: float, tilt: flo
     `heading` (radians, CCW from +x), pitched down by `tilt` radians (0 = horizontal)."""
     ch, sh = math.cos(heading), math.sin(heading)
     ct, st = math.cos(tilt), math.sin(tilt)
-    forward = np.array([ch * ct, sh * ct, -st])
-    right = np.array([sh, -ch, 0.0])
-    down = np.cross(forward, right)
-    T = np.eye(4)
-    T[:3, 0], T[:3, 1], T[:3, 2] = right, down, forward
-    T[:3, 3] = (x, y, height)
-    return T
+    # Columns: right = (sin h, -cos h, 0), down = forward x right, forward = (cos h cos t,
+    # sin h cos t, -sin t); written out because np.cross costs ~20 us per call.
+    return np.array([[sh, -ch * st, ch * ct, x],
+                     [-ch, -sh * st, sh * ct, y],
+                     [0.0, -ct, -st, height],
+                     [0.0, 0.0, 0.0, 1.0]])
 
 
 def backproject(depth: np.ndarray, intrinsics: Intrinsics, pose: np.ndarray) -> np.ndarray:
