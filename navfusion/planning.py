@@ -48,6 +48,8 @@ ACTION_NAMES = ("STOP", "MOVE_FORWARD", "TURN_LEFT", "TURN_RIGHT")
 
 _NEIGHBOURS = ((-1, 0), (1, 0), (0, -1), (0, 1), (-1, -1), (-1, 1), (1, -1), (1, 1))
 _STEPS = tuple((dr, dc, math.hypot(dr, dc)) for dr, dc in _NEIGHBOURS)
+# How much longer (cells) a replanned path may get before the cheap bounded solve gives up.
+_DETOUR_CELLS = 60.0
 
 
 @dataclass(frozen=True)
@@ -117,7 +119,7 @@ class FMMPlanner:
 
     def __init__(self, step_size_m: float = 0.25, turn_angle_deg: float = 30.0,
                  cell_size_m: float = 0.05, goal_tolerance_m: float = 0.5, replan: bool = True,
-                 replan_every: int | None = None, replan_horizon_m: float | None = None,
+                 replan_every: int | None = None,
                  collision_threshold_m: float | None = None,
                  collision_memory_steps: int | None = None, untrap_after: int = 3,
                  agent_radius_m: float = 0.18, unreachable_tolerance_m: float = 0.9):
@@ -131,8 +133,6 @@ class FMMPlanner:
                             ("unreachable_tolerance_m", unreachable_tolerance_m)):
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
                 raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
-        if replan_horizon_m is not None and not (math.isfinite(replan_horizon_m) and replan_horizon_m > 0):
-            raise ValueError(f"replan_horizon_m must be None or a positive number, got {replan_horizon_m!r}")
         for name, value in (("replan_every", replan_every),
                             ("collision_memory_steps", collision_memory_steps)):
             if value is not None and (isinstance(value, bool) or int(value) != value or value < 1):
@@ -154,8 +154,6 @@ class FMMPlanner:
         self.unreachable_tolerance_m = float(unreachable_tolerance_m)
         self.replan = bool(replan)
         self.replan_every = replan_every
-        self.replan_horizon_m = None if replan_horizon_m is None else float(replan_horizon_m)
-        self._horizon_cells = math.inf if replan_horizon_m is None else replan_horizon_m / cell_size_m
         self.collision_threshold_m = float(collision_threshold_m)
         self.collision_memory_steps = collision_memory_steps
         self.untrap_after = int(untrap_after)
@@ -372,24 +370,29 @@ class FMMPlanner:
         self.stats["replans"] += 1
         reasons = self.stats["replan_reasons"]
         reasons[reason] = reasons.get(reason, 0) + 1
-        # The map only gains obstacles and marks only accumulate (until one is removed), so a
-        # goal found unreachable on an exact crop stays unreachable: skip straight to the
-        # stand-in cell instead of solving for the goal again.
         prev = self._plan
-        known_unreachable = (prev is not None and prev.fallback
-                             and prev.marks_removed == self._marks_removed
-                             and prev.goals.shape == goals.shape and np.array_equal(prev.goals, goals))
-        # Replanning for the same goal: the agent's distance can only have grown, and cells
-        # farther from the goal than the agent do not matter, so the march may stop a little
-        # beyond the old distance (the field inside is the same; retried in full if short).
-        band = None
-        if prev is not None and not prev.fallback and prev.goals.shape == goals.shape \
-                and np.array_equal(prev.goals, goals):
+        same_goal = prev is not None and prev.goals.shape == goals.shape and \
+            np.array_equal(prev.goals, goals)
+        crop = self._exact_crop(trav, goals, ai)
+        if same_goal and prev.fallback and prev.marks_removed == self._marks_removed:
+            # The map only gains obstacles and marks only accumulate (until one is removed),
+            # so a goal found unreachable stays unreachable: go straight to the stand-in.
+            return self._solve(trav, goals, ai, crop, known_unreachable=True)
+        if same_goal and not prev.fallback:
             r, c = ai[0] - prev.r0, ai[1] - prev.c0
             if 0 <= r < prev.shape[0] and 0 <= c < prev.shape[1] and math.isfinite(prev.dist[r, c]):
-                band = float(prev.dist[r, c]) + 60.0
-        return self._solve(trav, goals, ai, self._exact_crop(trav, goals, ai),
-                           known_unreachable=known_unreachable, band=band)
+                # Replanning for the same goal (the path got blocked): guess that the new
+                # distance exceeds the old one by at most _DETOUR_CELLS. Every path that short
+                # lies in an ellipse around the agent and the goal, so the march may stop at
+                # that distance on that ellipse's crop and still be exact; if the guess was
+                # short, solve again on the full crop.
+                bound = float(prev.dist[r, c]) + _DETOUR_CELLS
+                small = _ellipse_box(ai, goals, bound + self._tol_cells + 2.0, crop)
+                plan = self._solve(trav, goals, ai, small, band=bound)
+                if not plan.fallback:
+                    return plan
+                self.stats["fmm_retries"] += 1
+        return self._solve(trav, goals, ai, crop)
 
     def _exact_crop(self, trav, goals, ai) -> tuple[int, int, int, int]:
         """(row0, row1, col0, col1): the agent, the goal's approach region and every blocked
@@ -416,7 +419,9 @@ class FMMPlanner:
     def _solve(self, trav, goals, ai, crop, known_unreachable: bool = False,
                band: float | None = None) -> _Plan:
         """Distance field to the goal's approach region on one crop (or, when that cannot be
-        reached, to the reachable cell nearest to the goal)."""
+        reached, to the reachable cell nearest to the goal). With `band`, the march stops at
+        that distance and a goal farther away counts as unreachable (no stand-in is sought:
+        the caller solves again)."""
         r0, r1, c0, c1 = crop
         h, w = r1 - r0, c1 - c0
         trav_crop = trav[r0:r1, c0:c1].copy()
@@ -430,14 +435,9 @@ class FMMPlanner:
         g = goals - (r0, c0)
         g = g[(g[:, 0] >= 0) & (g[:, 0] < h) & (g[:, 1] >= 0) & (g[:, 1] < w)]
         zone = _near(g, (h, w), self._tol_cells)
-        dist = None
-        if not known_unreachable:
-            dist = self._fmm(domain, domain & zone, band)
-            if band is not None and not math.isfinite(dist[a]):
-                self.stats["fmm_retries"] += 1
-                dist = self._fmm(domain, domain & zone)
+        dist = None if known_unreachable else self._fmm(domain, domain & zone, band)
         fallback = dist is None or not math.isfinite(dist[a])
-        if fallback:
+        if fallback and band is None:
             target = _nearest_reachable(domain, a, g)
             approach = np.zeros_like(domain)
             approach[target] = True
@@ -492,12 +492,11 @@ class FMMPlanner:
         return np.asarray(path, dtype=np.intp)
 
     def _path_changed(self, plan: _Plan, trav, path) -> bool:
-        """Whether a cell on or next to the remaining path (its first `replan_horizon_m`, if
-        set) changed in the map since planning."""
+        """Whether a cell on or next to the remaining path changed in the map since planning.
+        (Checking only the next 2 m of the path halves the replans but, measured in the
+        planning benchmark's loop over 3 x 2500 steps, lowers SPL by ~15 %: blocked far
+        segments are then found too late.)"""
         h, w = plan.shape
-        if self.replan_horizon_m is not None and len(path) > 1:
-            step = np.where((np.diff(path) % w == 0) | (np.abs(np.diff(path)) == 1), 1.0, math.sqrt(2))
-            path = path[:1 + int(np.searchsorted(np.cumsum(step), self._horizon_cells, side="right"))]
         rr = (path // w)[:, None] + np.array([0, -1, 1, 0, 0])
         cc = (path % w)[:, None] + np.array([0, 0, 0, -1, 1])
         ok = (rr >= 0) & (rr < h) & (cc >= 0) & (cc < w)
@@ -574,6 +573,31 @@ def _near(cells: np.ndarray, shape, radius: float) -> np.ndarray:
     box[cells[:, 0] - lo[0], cells[:, 1] - lo[1]] = False
     out[lo[0]:hi[0], lo[1]:hi[1]] = distance_transform_edt(box) <= radius + 1e-9
     return out
+
+
+def _ellipse_box(a, goals: np.ndarray, length: float, crop) -> tuple[int, int, int, int]:
+    """The part of `crop` (row0, row1, col0, col1) holding every point x with
+    |x - a| + |x - g| <= `length` for some goal cell g: the bounding boxes of those ellipses
+    (foci a and g), clipped to the crop."""
+    f = goals.astype(np.float64)
+    d = f - np.asarray(a, dtype=np.float64)
+    focal = np.hypot(d[:, 0], d[:, 1])
+    major = 0.5 * length
+    ok = major > 0.5 * focal
+    if not ok.any():
+        return crop
+    f, d, focal = f[ok], d[ok], focal[ok]
+    minor = np.sqrt(major ** 2 - (0.5 * focal) ** 2)
+    u = d / np.maximum(focal, 1e-12)[:, None]
+    u[focal == 0] = (1.0, 0.0)
+    half_r = np.sqrt((major * u[:, 0]) ** 2 + (minor * u[:, 1]) ** 2)
+    half_c = np.sqrt((major * u[:, 1]) ** 2 + (minor * u[:, 0]) ** 2)
+    centre = 0.5 * (f + np.asarray(a, dtype=np.float64))
+    r0 = max(crop[0], int(math.floor((centre[:, 0] - half_r).min())))
+    r1 = min(crop[1], int(math.ceil((centre[:, 0] + half_r).max())) + 1)
+    c0 = max(crop[2], int(math.floor((centre[:, 1] - half_c).min())))
+    c1 = min(crop[3], int(math.ceil((centre[:, 1] + half_c).max())) + 1)
+    return (r0, r1, c0, c1)
 
 
 def _free_around(domain: np.ndarray, a) -> None:
