@@ -149,8 +149,10 @@ def test_confusions_follow_lookalikes_and_misses_happen():
     for f in frames:
         cal.update(NoisyPredictor(MP3D).predict(f, rng), truth_labels(f, MP3D))
     C = cal.confusion.astype(float)
-    lookalikes = {"chair": {"stool", "seating", "sofa", "gym_equipment"}, "sofa": {"bed", "seating", "chair", "cushion"},
-                  "cabinet": {"chest_of_drawers", "counter", "fireplace", "tv_monitor"}, "sink": {"bathtub", "counter", "toilet"}}
+    lookalikes = {"chair": {"stool", "seating", "sofa", "gym_equipment"},
+                  "sofa": {"bed", "seating", "chair", "cushion"},
+                  "cabinet": {"chest_of_drawers", "counter", "fireplace", "tv_monitor"},
+                  "sink": {"bathtub", "counter", "toilet"}}
     for name, alike in lookalikes.items():
         i = MP3D.index(name)
         wrong_goal = C[i, :-1].copy()

@@ -8,11 +8,12 @@ What it measures, on frames rendered from generated houses (or, with --synthetic
     (`PixelCalibration`);
   * reliability: accuracy of the argmax per confidence bin, and the expected calibration
     error ECE = sum_b n_b / N * |acc_b - conf_b|;
-  * identification with and without multi-view fusion: views of the same objects are
+  * identification with and without multi-view fusion: 8 views of the same object are
     back-projected into 5 cm voxels; a voxel's single-view prediction is the per-class max
-    of its pixels in that view, its fused prediction the per-class max over all views,
-    renormalised (the paper's fusion); a point is identified as goal c when p_c > tau.
-  * the predictor's cost in microseconds per frame.
+    of its pixels in that view, its n-view prediction the per-class max over the first n
+    views that saw it, renormalised (the paper's fusion); a point is identified as goal c
+    when p_c > tau. Scored on the voxels seen by >= 5 views, so every n scores the same points;
+  * the predictor's cost in microseconds per frame at 160x120 and 640x480.
 
 The pieces (`PixelCalibration`, `identification_scores`, `fuse_max`, `synthetic_frame`) take
 plain frames and arrays, so tests and other tools can use them without houses.
@@ -214,8 +215,9 @@ def random_synthetic_frame(rng: np.random.Generator, category_set: CategorySet, 
     for i in range(n_objects):
         d = float(rng.uniform(*depth_range_m))
         half_view = d * (intrinsics.width / 2) / intrinsics.fx
+        category = int(rng.integers(0, M)) if rng.random() > 0.25 else -1
         objects.append(SyntheticObject(
-            instance_id=int(rng.integers(0, 500)) * 8 + i, category=int(rng.integers(0, M)) if rng.random() > 0.25 else -1,
+            instance_id=int(rng.integers(0, 500)) * 8 + i, category=category,
             depth_m=d, lateral_m=float(rng.uniform(-half_view, half_view)), width_m=float(rng.uniform(0.3, 1.6)),
             height_m=float(rng.uniform(0.3, 1.2)), yaw_rad=float(rng.uniform(-1.2, 1.2))))
     return synthetic_frame(objects, intrinsics)
@@ -330,7 +332,7 @@ def voxel_fusion_scores(views: list[View], probs: list[np.ndarray], intrinsics: 
 
 
 # ----------------------------------------------------------------------------- the report
-def time_predictor(predictor, frames: list[Frame], repeats: int = 5) -> float:
+def time_predictor(predictor, frames: list[Frame], repeats: int = 15) -> float:
     """Microseconds per frame: the best of `repeats` passes over `frames`."""
     rng = np.random.default_rng(0)
     best = math.inf
@@ -355,7 +357,6 @@ def calibrate(category_set: CategorySet, houses: int, random_frames: int, object
     cal = PixelCalibration(category_set)
     fused: dict[int, list] = {}
     fused_release: dict[int, list] = {}
-    timing_frames: list[Frame] = []
     for h in range(houses):
         if synthetic:
             predictor = make_predictor("noisy", category_set, seed=h, **predictor_kw)
@@ -382,7 +383,6 @@ def calibrate(category_set: CategorySet, houses: int, random_frames: int, object
                 fused.setdefault(n, []).append(pair)
             for n, pair in voxel_fusion_scores(views, probs, intrinsics, category_set, min_confidence=0.8).items():
                 fused_release.setdefault(n, []).append(pair)
-        timing_frames.extend(frames[:20])
         progress(f"  {category_set.name}: house {h + 1}/{houses}, {len(frames)} frames, {len(groups)} objects")
     M = category_set.num_categories
 
@@ -393,14 +393,10 @@ def calibrate(category_set: CategorySet, houses: int, random_frames: int, object
 
     fusion, fusion_release = scores(fused), scores(fused_release)
     bins, ece = cal.reliability()
-    noisy = make_predictor("noisy", category_set, seed=0, **predictor_kw)
-    oracle = make_predictor("oracle", category_set)
     return {"category_set": category_set, "per_category": cal.per_category(), "pairs": cal.lookalike_pairs(),
             "bins": bins, "ece": ece, "background_fp": cal.background_false_positive_rate(),
-            "fusion": fusion, "fusion_release": fusion_release, "pixels": int(cal.confusion.sum()), "frames": houses * random_frames,
-            "objects": len(fused.get(1, [])),
-            "us_noisy": time_predictor(noisy, timing_frames), "us_oracle": time_predictor(oracle, timing_frames),
-            "resolution": (width, height)}
+            "fusion": fusion, "fusion_release": fusion_release, "pixels": int(cal.confusion.sum()),
+            "frames": houses * random_frames, "objects": len(fused.get(1, [])), "resolution": (width, height)}
 
 
 def report_section(r: dict) -> str:
@@ -408,11 +404,9 @@ def report_section(r: dict) -> str:
     cs = r["category_set"]
     from navfusion.sim.predictor import ACCURACY
 
-    W, H = r["resolution"]
     lines = [f"## {cs.name} ({cs.num_categories} categories)", "",
              f"{r['frames']} single frames ({r['pixels']:,} valid-depth pixels); fusion over "
-             f"{r['objects']} objects. Cost at {W}x{H}: noisy **{r['us_noisy']:.0f} µs/frame**, "
-             f"oracle {r['us_oracle']:.0f} µs/frame (one core, `OPENBLAS_NUM_THREADS=1`).", "",
+             f"{r['objects']} objects.", "",
              "### Single-frame pixel accuracy", "",
              "recall = pixel accuracy of the category (share of its pixels predicted as it), precision = share "
              "of pixels predicted as it that are it, missed = share of its pixels predicted background, "
@@ -467,7 +461,7 @@ def report_section(r: dict) -> str:
 
 def cost_section(synthetic: bool, resolutions=((160, 120), (640, 480)), frames: int = 20) -> str:
     """Markdown table of both predictors' cost per frame at several resolutions."""
-    lines = ["## Cost", "", "Microseconds per frame on one core (`OPENBLAS_NUM_THREADS=1`), best of 5 passes over "
+    lines = ["## Cost", "", "Microseconds per frame on one core (`OPENBLAS_NUM_THREADS=1`), best of 15 passes over "
              f"{frames} frames; this machine is shared, so treat them as orders of magnitude.", "",
              "| resolution | category set | noisy | oracle |", "|---|---|---|---|"]
     rng = np.random.default_rng(0)
@@ -548,8 +542,7 @@ def main(argv=None) -> None:
         fused = {s["tau"]: s for s in r["fusion"].get(max(r["fusion"]), [])} if r["fusion"] else {}
         print(f"  {cs.name}: ECE {r['ece']:.3f}, background FP {100 * r['background_fp']:.1f} %, "
               f"precision at 0.85: single {_fmt(by_tau.get(0.85, {}).get('precision', math.nan), 3)}, "
-              f"fused {_fmt(fused.get(0.85, {}).get('precision', math.nan), 3)}; "
-              f"noisy {r['us_noisy']:.0f} µs/frame, oracle {r['us_oracle']:.0f} µs/frame")
+              f"fused {_fmt(fused.get(0.85, {}).get('precision', math.nan), 3)}")
     cost = cost_section(args.synthetic, frames=args.cost_frames) if args.cost_frames > 0 else ""
     text = INTRO.format(args=shown, W=args.width, H=args.height) + cost + "\n".join(sections)
     os.makedirs(os.path.dirname(args.out) or ".", exist_ok=True)

@@ -262,7 +262,9 @@ class NoisyPredictor:
         cell_noise * (1 + far_cell_noise * (1 - q)).
       structure_strength (> 0): background logit margin on walls, floors and ceilings.
       false_positive_rate (in [0, 1]): probability that a blob of 2 x 2 cells of frontal, close
-        wall shows a false detection (x SURFACE_RATE for floors, ceilings; doubles at q = 0).
+        wall shows a false detection with all of `SURFACE_PRIORS` in the set (x SURFACE_RATE for
+        floors, ceilings; x the share of the surface's prior weight the set covers; doubles at
+        q = 0).
       fp_margin, fp_margin_sd (>= 0): logit margin of a false positive over background; its
         confidence is about sigmoid(margin).
       clutter_confusion (in [0, 0.5]): mean per-view probability that a non-goal object is
@@ -360,7 +362,8 @@ class NoisyPredictor:
         for s, name in enumerate(SURFACES):
             cdf, total = _prior_cdf(kinds, SURFACE_PRIORS[name])
             self._surface_cdf[s] = cdf
-            self._surface_rate[s] = SURFACE_RATE[s] if total > 0 else 0.0
+            # A net that knows fewer of the plausible categories has fewer to hallucinate.
+            self._surface_rate[s] = SURFACE_RATE[s] * total / sum(SURFACE_PRIORS[name].values())
         pool_rng = np.random.default_rng([self.seed, 0x5EED])
         self._noise_pool = pool_rng.standard_normal((_NOISE_POOL, M + 1), dtype=np.float32)
         self._grids: dict[tuple[int, int], _CellGrid] = {}
@@ -438,6 +441,8 @@ class NoisyPredictor:
         combo_seg = np.cumsum(new_seg) - 1
         seg_start = np.flatnonzero(new_seg)
         seg_ids, seg_cat = combo_ids[seg_start], combo_cat[seg_start]
+        if not np.array_equal(combo_cat, seg_cat[combo_seg]):  # pixels agree within pieces, pieces too
+            raise ValueError("frame.category must be constant over each instance id (one category per instance)")
         combo_depth, combo_q, seg_q = self._view_quality(combo, combo_pixel, combo_seg, len(seg_ids),
                                                          depth, cos_incidence)
 
