@@ -60,8 +60,10 @@ class MapConfig:
 
     def __post_init__(self):
         if int(self.num_categories) != self.num_categories or self.num_categories < 1:
-            raise ValueError(f"num_categories must be a positive integer, got {self.num_categories!r}")
-        for name in ("cell_size_m", "full_size_m", "camera_height_m", "max_depth_m", "agent_radius_m"):
+            raise ValueError(f"num_categories must be a positive integer, "
+                             f"got {self.num_categories!r}")
+        for name in ("cell_size_m", "full_size_m", "camera_height_m", "max_depth_m",
+                     "agent_radius_m"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be a positive finite number, got {value!r}")
@@ -81,9 +83,11 @@ class MapConfig:
             raise ValueError(f"pixel_stride must be a positive integer, got {self.pixel_stride!r}")
         if self.inflation_radius_m is not None and not (
                 math.isfinite(self.inflation_radius_m) and self.inflation_radius_m >= 0):
-            raise ValueError(f"inflation_radius_m must be None or >= 0, got {self.inflation_radius_m!r}")
+            raise ValueError(f"inflation_radius_m must be None or >= 0, "
+                             f"got {self.inflation_radius_m!r}")
         if not 0.0 <= self.category_min_prob <= 1.0:
-            raise ValueError(f"category_min_prob must lie in [0, 1], got {self.category_min_prob!r}")
+            raise ValueError(f"category_min_prob must lie in [0, 1], "
+                             f"got {self.category_min_prob!r}")
 
     @property
     def map_cells(self) -> int:
@@ -140,6 +144,9 @@ class SemanticMap2D:
         n = config.map_cells
         self._n = n
         self._full = np.zeros((2 + config.num_categories, n, n), dtype=np.float32)
+        # Touch every page now: first writes to fresh pages fault, which otherwise doubles
+        # the cost of the first episode's updates.
+        self._full.fill(0.0)
         self._flat = self._full.reshape(-1)
         self._traversable = np.ones((n, n), dtype=bool)
         self._inflation = disk_offsets(config.inflation_m / config.cell_size_m)
@@ -379,7 +386,8 @@ class SemanticMap2D:
             u = ((np.arange(0, W, k) - intr.cx) / intr.fx).astype(np.float32)
             v = ((np.arange(0, H, k) - intr.cy) / intr.fy).astype(np.float32)
             # Each column's ray at the principal row: horizontal when the camera is untilted.
-            column_rays = np.stack([u, np.zeros_like(u), np.ones_like(u)], axis=1).astype(np.float64)
+            column_rays = np.stack([u, np.zeros_like(u), np.ones_like(u)], axis=1)
+            column_rays = column_rays.astype(np.float64)
             geo = self._geometry[(H, W)] = _ViewGeometry(u, v, column_rays)
         return geo
 
@@ -426,9 +434,10 @@ class SemanticMap2D:
         lowest = background.min()
         if not lowest >= 0.0:  # also catches NaN
             raise ValueError(f"semantic probabilities must lie in [0, 1], got {lowest}")
-        rows, cols = np.nonzero(inside & (background <= 0.5))
-        if rows.size == 0:
+        picked = np.flatnonzero(inside & (background <= 0.5))
+        if picked.size == 0:
             return
+        rows, cols = np.divmod(picked, inside.shape[1])
         probs = semantic[rows, cols]  # (K, M + 1)
         lowest, highest = probs.min(), probs.max()
         if not (lowest >= 0.0 and highest <= 1.0 + 1e-4):  # also catches NaN

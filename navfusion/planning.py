@@ -105,10 +105,10 @@ class FMMPlanner:
     step_size_m, turn_angle_deg: the agent's MOVE_FORWARD distance and turn angle.
     cell_size_m: the map's cell size. goal_tolerance_m: how close (Euclidean, from the agent's
     cell to a goal cell) counts as reached. replan: False recomputes the field every step.
-    replan_every: also recompute after this many steps (None: never just for age). The field is
-    solved on the smallest crop that holds the agent, the goal and every blocked cell, which is
-    exact (outside it all cells are free). collision_threshold_m: a forward move shorter than this is
-    a collision (None: half a step). collision_memory_steps: how long a collision mark lasts
+    replan_every: also recompute after this many steps (None: never just for age). The field
+    is solved on the smallest crop that holds the agent, the goal and every blocked cell,
+    which is exact (outside it all cells are free). collision_threshold_m: a forward move
+    shorter than this is a collision (None: half a step). collision_memory_steps: how long a collision mark lasts
     (None: until `reset`). untrap_after: blocked forward moves in a row before the escape turn.
     agent_radius_m: the agent's radius, for the region a collision blocks.
     unreachable_tolerance_m: when no cell within `goal_tolerance_m` of the goal can be
@@ -161,7 +161,8 @@ class FMMPlanner:
         self._step_cells = self.step_size_m / self.cell_size_m
         self._tol_cells = self.goal_tolerance_m / self.cell_size_m
         # Counters over the planner's life (not cleared by reset), for benchmarks and logs.
-        self.stats = {"steps": 0, "replans": 0, "fmm_solves": 0, "fmm_retries": 0, "fmm_seconds": 0.0,
+        self.stats = {"steps": 0, "replans": 0, "fmm_solves": 0, "fmm_retries": 0,
+                      "fmm_seconds": 0.0,
                       "collisions": 0, "untraps": 0, "replan_reasons": {}}
         self.reset()
 
@@ -198,8 +199,10 @@ class FMMPlanner:
         agent = np.asarray(agent_cell, dtype=np.float64)
         if agent.shape != (2,) or not np.all(np.isfinite(agent)):
             raise ValueError(f"agent_cell must be a finite (row, col), got {agent_cell!r}")
-        if not (isinstance(agent_heading, (int, float, np.floating)) and math.isfinite(agent_heading)):
-            raise ValueError(f"agent_heading must be a finite angle in radians, got {agent_heading!r}")
+        if not (isinstance(agent_heading, (int, float, np.floating))
+                and math.isfinite(agent_heading)):
+            raise ValueError(f"agent_heading must be a finite angle in radians, "
+                             f"got {agent_heading!r}")
         ai = (int(math.floor(agent[0] + 0.5)), int(math.floor(agent[1] + 0.5)))
         if not (0 <= ai[0] < trav.shape[0] and 0 <= ai[1] < trav.shape[1]):
             raise ValueError(f"agent_cell {tuple(agent)} lies outside the {trav.shape} map")
@@ -222,7 +225,8 @@ class FMMPlanner:
                               self._last_distance, False, collided, None)
         if len(goals) == 0:
             self._plan = None
-            return self._emit(TURN_LEFT, agent, heading, False, True, math.inf, False, collided, None)
+            return self._emit(TURN_LEFT, agent, heading, False, True, math.inf, False,
+                              collided, None)
 
         replanned = False
         reason = self._replan_reason(trav, goals, ai)
@@ -308,7 +312,7 @@ class FMMPlanner:
         near = np.hypot(cells[:, 0] - contact[0], cells[:, 1] - contact[1]) <= radius
         own = np.hypot(cells[:, 0] - agent[0], cells[:, 1] - agent[1]) < 1.0
         cells = cells[near & ~own]
-        ok = (cells[:, 0] >= 0) & (cells[:, 0] < shape[0]) & (cells[:, 1] >= 0) & (cells[:, 1] < shape[1])
+        ok = np.all((cells >= 0) & (cells < shape), axis=1)
         flat = np.unique(cells[ok, 0] * shape[1] + cells[ok, 1])
         self._marks.append((flat, self._step))
         self._marks_version += 1
@@ -445,7 +449,8 @@ class FMMPlanner:
         return _Plan(r0, c0, dist, {}, domain, trav_crop, goals.copy(), zone, fallback,
                      self._step, self._marks_version, self._marks_removed)
 
-    def _fmm(self, domain: np.ndarray, approach: np.ndarray, band: float | None = None) -> np.ndarray:
+    def _fmm(self, domain: np.ndarray, approach: np.ndarray,
+             band: float | None = None) -> np.ndarray:
         """(h, w) float64 geodesic distance in cells from `approach` through `domain`; inf
         where it cannot be reached (and everywhere when `approach` is empty), or lies farther
         than `band` cells when that is given."""
@@ -508,7 +513,8 @@ class FMMPlanner:
         """Whether a step straight ahead stays in the domain and gains at least 80 % of a step
         along the field: then it beats turning first (a turn gains nothing), which keeps the
         agent from zig-zagging along paths between two of its headings."""
-        end = np.asarray(agent) + self._step_cells * np.array([math.sin(heading), math.cos(heading)])
+        ahead = np.array([math.sin(heading), math.cos(heading)])
+        end = np.asarray(agent) + self._step_cells * ahead
         if not _line_free(plan, agent, end):
             return False
         h, w = plan.shape
@@ -549,7 +555,8 @@ def _goal_cells(goal, shape) -> np.ndarray:
             raise ValueError(f"a goal mask must have the map's shape {tuple(shape)}, got {g.shape}")
         return np.argwhere(g).astype(np.int64)
     if not np.issubdtype(g.dtype, np.integer):
-        raise TypeError(f"goal_cells must be integer (row, col) cells or a bool mask, got dtype {g.dtype}")
+        raise TypeError(f"goal_cells must be integer (row, col) cells or a bool mask, "
+                        f"got dtype {g.dtype}")
     if g.shape == (2,):
         g = g[None]
     if g.ndim != 2 or g.shape[1] != 2:

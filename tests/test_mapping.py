@@ -121,7 +121,8 @@ def test_floor_only_view_explores_without_obstacles(smap):
 
 
 def test_invalid_depth_marks_only_the_footprint(smap):
-    update = smap.update(np.zeros((H, W), np.float32), None, camera_to_world(0, 0, 0, CH), (0, 0, 0))
+    T = camera_to_world(0, 0, 0, CH)
+    update = smap.update(np.zeros((H, W), np.float32), None, T, (0, 0, 0))
     assert update.num_points == 0 and update.new_obstacle_cells == 0
     footprint = math.pi * 0.18 ** 2
     assert smap.explored_area_m2 == pytest.approx(footprint, rel=0.35)
@@ -186,8 +187,8 @@ def test_projection_matches_bruteforce_reference(cfg, seed):
     is_obstacle = (pts[:, 2] >= lo) & (pts[:, 2] <= hi)
     got = cells_of(smap, OBSTACLE)
     sure = {tuple(c) for c in cells[is_obstacle & ~ambiguous]}
-    maybe = {tuple(c + d) for c in cells[(is_obstacle | ambiguous)]
-             for d in np.array([[0, 0], [-1, 0], [0, -1], [-1, -1], [1, 0], [0, 1], [1, 1], [1, -1], [-1, 1]])}
+    around = np.array([[dr, dc] for dr in (-1, 0, 1) for dc in (-1, 0, 1)])
+    maybe = {tuple(c + d) for c in cells[(is_obstacle | ambiguous)] for d in around}
     assert sure <= got <= maybe
     assert len(sure) > 100
     # Every projected point's cell is explored.
@@ -359,7 +360,8 @@ def test_numpy_fan_fill_area_matches_the_polygon():
     mask = np.zeros((141, 141), np.uint8)
     fill_fan_numpy(mask, (70.3, 70.7), directions, ranges)
     poly = np.vstack([[0, 0], ranges[:, None] * directions])
-    area = 0.5 * abs(np.dot(poly[:, 1], np.roll(poly[:, 0], -1)) - np.dot(poly[:, 0], np.roll(poly[:, 1], -1)))
+    x, y = poly[:, 1], poly[:, 0]
+    area = 0.5 * abs(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))  # shoelace
     assert np.count_nonzero(mask) == pytest.approx(area, rel=0.03)
 
 

@@ -157,7 +157,7 @@ def test_reaches_random_goals_in_random_rooms(seed):
     free = np.argwhere(inflate(obstacles))
     for _ in range(100):
         start, goal = free[rng.integers(len(free))].astype(float), free[rng.integers(len(free))]
-        if math.isfinite(geodesic_m(obstacles, start, goal)) and geodesic_m(obstacles, start, goal) > 1:
+        if 1.0 < geodesic_m(obstacles, start, goal) < math.inf:
             break
     pos, outs = drive(obstacles, start, rng.uniform(-3, 3), goal)
     assert_reached(pos, outs, goal, int(geodesic_m(obstacles, start, goal) / 0.25) + 40)
