@@ -3,12 +3,15 @@
 A house is a rectangle footprint split recursively into 4-12 rectangular rooms (optionally with
 a corridor carved through the middle first), typed by size and shape (living room, kitchen,
 bathroom, ...), connected by doorways along a random spanning tree of the room adjacency graph
-(plus a few extra doors), then furnished room by room from `objects.py` builders. Placement keeps
-every object inside its room, clear of every other object (3D AABBs) and of the area in front of
-every doorway, and rejects any object that would cut a room's doorways off from each other or
-leave an object unreachable, checked on a coarse passability grid inflated by ~agent radius.
+(plus a few extra doors), then furnished room by room (`furnishing.py`, with the part-based
+models of `objects.py`). Placement keeps every object inside its room, clear of every other
+object (3D AABBs) and of the area in front of every doorway, and rejects any object that would
+cut a room's doorways off from each other or leave an object unreachable, checked on a coarse
+passability grid inflated by ~agent radius.
 
-World frame: metres, z up, floor at z = 0. Walls are centred on the room boundaries.
+World frame: metres, z up, floor at z = 0. Walls (0.1 m) are centred on the room boundaries;
+doorways are >= 0.9 m wide and 2.1 m high; ceilings 2.6-3.0 m. A house is fully determined by
+its seed and HouseConfig; `SPLITS` gives disjoint seed ranges for train / val / test.
 """
 from __future__ import annotations
 
