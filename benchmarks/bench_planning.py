@@ -140,7 +140,7 @@ def test_fmm_240(benchmark):
     benchmark(skfmm.distance, phi, dx=1.0)
 
 
-def main(steps: int = 500) -> None:
+def main(steps: int = 1500) -> None:
     """Run the closed loop with both planner settings and print one table."""
     rows = []
     for replan in (True, False):
