@@ -183,7 +183,7 @@ class FMMPlanner:
 
     # ------------------------------------------------------------------- act
     def act(self, traversable: np.ndarray, agent_cell, agent_heading: float, goal_cells,
-            stop_at_goal: bool) -> PlannerOutput:
+            stop_at_goal: bool, new_step: bool = True) -> PlannerOutput:
         """One action towards the goal.
 
         traversable: (R, C) bool, True where the agent's centre may go (obstacles already
@@ -194,6 +194,9 @@ class FMMPlanner:
             mask; cells off the map are ignored.
         stop_at_goal: return STOP once the goal is reached (object goals), else keep turning
             (exploration goals: the policy picks a new one).
+        new_step: False re-decides the current step (e.g. for a new goal) instead of starting
+            the next one: the earlier decision of this step was not executed, so the motion
+            since then is not checked for a collision.
         """
         trav = _check_traversable(traversable)
         agent = np.asarray(agent_cell, dtype=np.float64)
@@ -207,12 +210,13 @@ class FMMPlanner:
         if not (0 <= ai[0] < trav.shape[0] and 0 <= ai[1] < trav.shape[1]):
             raise ValueError(f"agent_cell {tuple(agent)} lies outside the {trav.shape} map")
         goals = _goal_cells(goal_cells, trav.shape)
-        self._step += 1
-        self.stats["steps"] += 1
         heading = float(agent_heading)
-
-        collided = self._detect_collision(agent, heading, trav.shape)
-        self._expire_marks()
+        collided = False
+        if new_step:
+            self._step += 1
+            self.stats["steps"] += 1
+            collided = self._detect_collision(agent, heading, trav.shape)
+            self._expire_marks()
         if self._blocked_in_a_row >= self.untrap_after and not self._script:
             turn = TURN_LEFT if self._untrap_left else TURN_RIGHT
             self._untrap_left = not self._untrap_left

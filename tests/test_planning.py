@@ -267,6 +267,19 @@ def test_untraps_after_three_blocked_moves():
     assert any(a == MOVE_FORWARD for a in actions[forwards[3] + 1:])
 
 
+def test_redeciding_a_step_is_not_a_collision():
+    planner = FMMPlanner()
+    trav = inflate(room())
+    first = planner.act(trav, (80.0, 40.0), 0.0, np.array([80, 140]), True)
+    assert first.action == MOVE_FORWARD
+    # The caller changes its mind before moving: same pose, new goal, same step.
+    again = planner.act(trav, (80.0, 40.0), 0.0, np.array([80, 100]), True, new_step=False)
+    assert not again.collided and planner.stats["collisions"] == 0
+    assert planner.stats["steps"] == 1
+    # Not moving after that forward decision is a collision.
+    assert planner.act(trav, (80.0, 40.0), 0.0, np.array([80, 100]), True).collided
+
+
 def test_collision_marks_expire():
     planner = FMMPlanner(collision_memory_steps=3)
     trav = inflate(room())
