@@ -33,26 +33,31 @@ def num_goals(goal_set: str) -> int:
     return len(GOAL_SETS[goal_set])
 
 
-def local_goal_cell(fraction, origin: tuple[int, int], local_size: int, inset: float = 0.0) -> np.ndarray:
-    """(1, 2) int64 full-map cell of the local-window point at (row, col) `fraction` in [0, 1]^2."""
+def local_goal_cell(fraction, origin: tuple[int, int], local_size: int, inset: float = 0.0,
+                    map_cells: int | None = None) -> np.ndarray:
+    """(1, 2) int64 full-map cell of the local-window point at (row, col) `fraction` in [0, 1]^2,
+    clipped into a full map of `map_cells` cells per side when given."""
     f = np.clip(np.asarray(fraction, dtype=np.float64), 0.0, 1.0)
     if f.shape != (2,):
         raise ValueError(f"a goal fraction is (row, col), got {fraction!r}")
     f = inset + (1.0 - 2.0 * inset) * f
     rc = np.rint(f * (local_size - 1)).astype(np.int64) + np.asarray(origin, dtype=np.int64)
+    if map_cells is not None:
+        rc = np.clip(rc, 0, map_cells - 1)
     return rc[None]
 
 
-def goal_of_action(goal_set: str, action, origin, local_size: int, inset: float = 0.0) -> np.ndarray:
+def goal_of_action(goal_set: str, action, origin, local_size: int, inset: float = 0.0,
+                   map_cells: int | None = None) -> np.ndarray:
     """Full-map goal cell of exploration action `action` (an index, or (u, v) for continuous)."""
     if goal_set == "continuous":
-        return local_goal_cell(action, origin, local_size, inset)
+        return local_goal_cell(action, origin, local_size, inset, map_cells)
     goals = GOAL_SETS.get(goal_set)
     if goals is None:
         raise ValueError(f"unknown goal set {goal_set!r}")
     if isinstance(action, bool) or int(action) != action or not 0 <= int(action) < len(goals):
         raise ValueError(f"exploration action must be an int in [0, {len(goals)}), got {action!r}")
-    return local_goal_cell(goals[int(action)], origin, local_size, inset)
+    return local_goal_cell(goals[int(action)], origin, local_size, inset, map_cells)
 
 
 class Explorer:
@@ -85,7 +90,8 @@ class PolicyExplorer(Explorer):
         self.action = 0
 
     def choose(self, agent) -> np.ndarray:
-        return goal_of_action(self.goal_set, self.action, agent.local_origin(), agent.local_size, self.inset)
+        return goal_of_action(self.goal_set, self.action, agent.local_origin(), agent.local_size, self.inset,
+                              agent.map.shape[0])
 
 
 class RandomExplorer(Explorer):
@@ -105,7 +111,8 @@ class RandomExplorer(Explorer):
 
     def choose(self, agent) -> np.ndarray:
         a = self.rng.random(2) if self.n is None else int(self.rng.integers(self.n))
-        return goal_of_action(self.goal_set, a, agent.local_origin(), agent.local_size, self.inset)
+        return goal_of_action(self.goal_set, a, agent.local_origin(), agent.local_size, self.inset,
+                              agent.map.shape[0])
 
 
 class CornerRotation(Explorer):
@@ -128,7 +135,8 @@ class CornerRotation(Explorer):
     def choose(self, agent) -> np.ndarray:
         self.index = (self.index + 1) % len(self.rotation)
         self.best, self.since_progress = math.inf, 0
-        return local_goal_cell(self.rotation[self.index], agent.local_origin(), agent.local_size)
+        return local_goal_cell(self.rotation[self.index], agent.local_origin(), agent.local_size,
+                               map_cells=agent.map.shape[0])
 
     def wants_new_goal(self, agent, out) -> bool:
         if out is None:
@@ -191,7 +199,8 @@ class FrontierExplorer(Explorer):
 
     def _fallback(self, agent) -> np.ndarray:
         # Nothing to explore nearby: head for a far corner, which opens up new space.
-        return local_goal_cell((0.0, 1.0), agent.local_origin(), agent.local_size)
+        return local_goal_cell((0.0, 1.0), agent.local_origin(), agent.local_size,
+                               map_cells=agent.map.shape[0])
 
     def wants_new_goal(self, agent, out) -> bool:
         return out is not None and (out.reached or out.unreachable)

@@ -194,7 +194,9 @@ class ObjectNavAgent:
             out = self.planner.act(trav, cell, self.heading, self.goal_e, stop_at_goal=False)
             if self.explorer.wants_new_goal(self, out):
                 self.goal_e = self.explorer.choose(self)
-                out = self.planner.act(trav, cell, self.heading, self.goal_e, stop_at_goal=False)
+                # The same step again: the first action was not executed.
+                out = self.planner.act(trav, cell, self.heading, self.goal_e, stop_at_goal=False,
+                                       new_step=False)
         self.last_output = out
         self.timings["plan"] += time.perf_counter() - t0
         return int(out.action)
