@@ -41,3 +41,6 @@ pybind11_add_module(_fusion MODULE csrc/bindings.cpp)
 target_link_libraries(_fusion PRIVATE navfusion_core)
 target_compile_options(_fusion PRIVATE ${nf_opt})
 install(TARGETS _fusion LIBRARY DESTINATION navfusion)
+
+# The Hydra configs (repository conf/) travel inside the wheel as navfusion/conf.
+install(DIRECTORY conf/ DESTINATION navfusion/conf)
