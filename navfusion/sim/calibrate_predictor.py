@@ -453,6 +453,17 @@ def report_section(r: dict) -> str:
         return out
 
     lines += fusion_table(r["fusion"])
+    if 1 in r["fusion"] and 3 in r["fusion"]:
+        one = {x["tau"]: x for x in r["fusion"][1]}
+        three = {x["tau"]: x for x in r["fusion"][3]}
+        lines += ["", f"Reading: a single frame at τ = 0.85 identifies with precision {_fmt(one[0.85]['precision'])} "
+                  f"(recall {_fmt(one[0.85]['recall'])}); after 3 views the same τ gives "
+                  f"{_fmt(three[0.85]['precision'])} (recall {_fmt(three[0.85]['recall'])}), and τ = 0.5 gives "
+                  f"{_fmt(three[0.5]['precision'])} at recall {_fmt(three[0.5]['recall'])} "
+                  f"({'more' if three[0.5]['precision'] > one[0.95]['precision'] else 'less'} precise than a "
+                  f"single frame at τ = 0.95: {_fmt(one[0.95]['precision'])}). Max-fusion lets any view's doubt "
+                  "lower the fused top probability, so recall at a high τ falls as views accumulate; a lower, "
+                  "category-aware τ on fused points is what recovers it."]
     lines += ["", "The same points when pixels whose top probability is below 0.8 are dropped before "
               "fusing, as the public release does:", ""]
     lines += fusion_table(r["fusion_release"])
@@ -507,6 +518,11 @@ the model actually produces on this simulator's frames. The model, in short:
 * coherent false-positive blobs (2 x 2 cells of 8 px) on structure, labelled with a category
   plausible for the surface (wall, floor, ceiling told apart by the depth gradient);
 * logit noise per 8 x 8-pixel cell, larger when far or grazing; softmax.
+
+The predictor here is built as `make_predictor("noisy", category_set, seed=house.seed,
+instance_kinds=[o.kind for o in house.objects])`: with the kinds, non-goal objects are mistaken
+for what they resemble (a stool for a chair under Gibson's categories); without them, for a
+category drawn from a generic prior.
 
 """
 
