@@ -9,22 +9,24 @@ every pixel summing to 1.
 - `NoisyPredictor`: a model of a real segmenter's errors, built so that a single frame is an
   unreliable witness while several views of the same object, fused per class by max and
   renormalised (the paper's fusion), are much more reliable. Its error sources:
-    * per-view *beliefs* per visible instance: the net sees the right category, a look-alike
+    * one *belief* per visible instance per view: the right category, a look-alike
       (`LOOKALIKES`), or nothing (a missed detection), with per-category accuracy
-      (`ACCURACY`; small and thin things are harder) falling with distance and grazing angle;
+      (`ACCURACY`; small and thin things are harder) falling in far and grazing views;
     * persistent traits per instance (a seeded hash of its id): some objects are hard and keep
-      looking like one particular look-alike; some clutter (lamps, boxes) keeps looking like a
-      goal category;
+      drifting to one particular look-alike; clutter keeps looking like one goal category
+      (the one its kind resembles when `instance_kinds` is given);
     * spatially coherent false positives on structure: blobs of a low-resolution random field,
       labelled with a category plausible for the surface under them (wall, floor, ceiling,
       told apart by how depth changes down the image);
-    * cell-level logit noise on a coarse grid (`cells_across` cells per image row) that grows
-      with distance and grazing angle;
+    * logit noise per (instance, noise cell) piece on a coarse grid (`cells_across` cells per
+      image row), growing with distance and grazing angle;
     * a softmax with a temperature, so confidences spread like a real net's.
 
-Speed: all randomness is drawn per instance, per blob or per (instance, cell) segment (a few
-hundred per frame), never per pixel; the only per-pixel work is integer bookkeeping and one
-final gather of the segments' probability rows. See `docs/predictor.md` for the calibration.
+Speed: randomness is drawn per instance, per blob or per (instance, cell) piece (a few hundred
+per frame), never per pixel; the per-pixel work is integer bookkeeping and one final gather of
+the pieces' probability rows, and writing the (H, W, M + 1) float32 output is a good part of
+the cost (about 0.6 ms per 160 x 120 frame for 21 categories on one core; the oracle 0.09 ms).
+See `docs/predictor.md` for the calibration and the measured cost.
 """
 from __future__ import annotations
 
