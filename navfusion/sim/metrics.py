@@ -21,11 +21,12 @@ import numpy as np
 
 METRICS: tuple[str, ...] = ("success", "spl", "soft_spl", "dts", "path_length", "shortest_path")
 # How format_table prints each metric: (column title, scale, decimals).
-_COLUMNS: dict[str, tuple[str, float, int]] = {
+COLUMNS: dict[str, tuple[str, float, int]] = {
     "success": ("Success (%)", 100.0, 1), "spl": ("SPL (%)", 100.0, 1),
     "soft_spl": ("SoftSPL (%)", 100.0, 1), "dts": ("DTS (m)", 1.0, 2),
     "path_length": ("path (m)", 1.0, 2), "shortest_path": ("shortest (m)", 1.0, 2),
 }
+_COLUMNS = COLUMNS  # older name, kept for callers that imported it
 _Z95 = 1.959963984540054  # two-sided 95 % normal quantile
 
 
@@ -130,12 +131,17 @@ def aggregate(episodes: Sequence[Mapping], by: str | None = "category", bootstra
     return result
 
 
-def _cell(stats: Mapping, key: str) -> str:
-    _, scale, decimals = _COLUMNS[key]
+def format_cell(stats: Mapping, key: str) -> str:
+    """One table cell, "mean ± 95 % half-width" of metric `key` in its `COLUMNS` units, from
+    one entry of an `aggregate` summary's "metrics"."""
+    _, scale, decimals = COLUMNS[key]
     mean, half = stats["mean"] * scale, stats["half_width"] * scale
     if math.isnan(half):
         return f"{mean:.{decimals}f}"
     return f"{mean:.{decimals}f} ± {half:.{decimals}f}"
+
+
+_cell = format_cell  # older name, kept for callers that imported it
 
 
 def format_table(summary: Mapping, metrics: Sequence[str] = ("success", "spl", "soft_spl", "dts")) -> str:
@@ -144,15 +150,15 @@ def format_table(summary: Mapping, metrics: Sequence[str] = ("success", "spl", "
     Cells read "mean ± 95 % half-width"; success, SPL and SoftSPL in percent, DTS in metres.
     """
     for key in metrics:
-        if key not in _COLUMNS:
+        if key not in COLUMNS:
             raise ValueError(f"unknown metric {key!r}; expected some of {list(METRICS)}")
     if not isinstance(summary, Mapping) or "metrics" not in summary or "count" not in summary:
         raise ValueError("summary must be the dict returned by aggregate()")
     group_title = summary.get("by") or "group"
-    header = f"| {group_title} | episodes | " + " | ".join(_COLUMNS[k][0] for k in metrics) + " |"
+    header = f"| {group_title} | episodes | " + " | ".join(COLUMNS[k][0] for k in metrics) + " |"
     lines = [header, "|" + "---|" * (len(metrics) + 2)]
     rows = [("**all**", summary)] + list(summary.get("groups", {}).items())
     for name, stats in rows:
-        cells = " | ".join(_cell(stats["metrics"][k], k) for k in metrics)
+        cells = " | ".join(format_cell(stats["metrics"][k], k) for k in metrics)
         lines.append(f"| {name} | {stats['count']} | {cells} |")
     return "\n".join(lines)
