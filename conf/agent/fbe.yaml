@@ -1,0 +1,3 @@
+# fbe = fbe+fixed3d: nearest frontier (FBE), fused-3D identification.
+defaults: [_base, _self_]
+name: fbe

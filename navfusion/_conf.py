@@ -1,0 +1,28 @@
+"""Where the Hydra configs live: the repository's top-level `conf/`, or its copy in a wheel.
+
+The configs are kept in `conf/` at the top of the repository (one group per pipeline stage).
+A wheel carries a copy at `navfusion/conf` (pyproject maps `conf` there), so the installed
+commands find their configs without a checkout. `NAVFUSION_CONF_DIR` overrides both.
+"""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+_PACKAGE = Path(__file__).resolve().parent
+
+
+def conf_dir(required: str = "eval.yaml") -> Path:
+    """The config directory holding `required`: $NAVFUSION_CONF_DIR, else the copy inside the
+    installed package, else the checkout's `conf/`. Raises FileNotFoundError naming the
+    places looked at when none holds it."""
+    candidates = []
+    env = os.environ.get("NAVFUSION_CONF_DIR")
+    if env:
+        candidates.append(Path(env).expanduser().resolve())
+    candidates += [_PACKAGE / "conf", _PACKAGE.parent / "conf"]
+    for c in candidates:
+        if (c / required).is_file():
+            return c
+    raise FileNotFoundError(f"no navfusion config directory with {required!r}; looked in "
+                            f"{[str(c) for c in candidates]} (set NAVFUSION_CONF_DIR to the repository's conf/)")
