@@ -130,3 +130,11 @@ def test_format_table_rows_and_units():
         format_table(aggregate(_episodes()), metrics=("spl", "fps"))
     with pytest.raises(ValueError, match="aggregate"):
         format_table({"spl": 1.0})
+
+
+def test_format_cell_units():
+    from navfusion.sim.metrics import format_cell
+
+    s = aggregate(_episodes())["metrics"]
+    assert format_cell(s["spl"], "spl") == f"{100 * s['spl']['mean']:.1f} ± {100 * s['spl']['half_width']:.1f}"
+    assert format_cell(s["dts"], "dts").startswith(f"{s['dts']['mean']:.2f} ± ")
