@@ -304,9 +304,11 @@ class FrameRecorder:
                   fill=(0, 0, 0), font=big)
         draw.text((W - 4, 4), status, fill=(0, 110, 0) if status.startswith("SUCCESS") else (0, 0, 0),
                   font=big, anchor="ra")
-        for x, title in ((2, "3D map: class"), (CLOUD_SIZE[0] + 2, "3D map: consistency")):
-            draw.text((x, yc + 1), title, fill=(0, 0, 0), font=small)
-        draw.text((RGB_SIZE[0] + 3, y0 + 2), "2D map", fill=(0, 0, 0), font=small)
+        for xy, title in (((2, yc + 1), "3D map: class"),
+                          ((CLOUD_SIZE[0] + 2, yc + 1), f"consistency: KL 0-{CONSISTENCY_VMAX:g} nats"),
+                          ((RGB_SIZE[0] + 3, y0 + 2), "2D map")):
+            draw.rectangle(draw.textbbox(xy, title, font=small), fill=PANEL_BG)  # legible over points
+            draw.text(xy, title, fill=(0, 0, 0), font=small)
         draw.line([(RGB_SIZE[0], y0), (RGB_SIZE[0], y0 + MAP_SIZE[1])], fill=(200, 200, 200))
         draw.line([(CLOUD_SIZE[0], yc), (CLOUD_SIZE[0], yc + CLOUD_SIZE[1])], fill=(200, 200, 200))
         self._draw_legend(draw, y0 + MAP_SIZE[1] + 2)
@@ -492,6 +494,13 @@ def make_video(cfg: Mapping) -> dict:
     out = Path(str(cfg["out"]))
     if out.suffix.lower() not in (".gif", ".mp4"):
         raise ValueError(f"out must end with .gif or .mp4, got {str(out)!r}")
+    scale, fps, fit = cfg.get("scale", 1.0), cfg.get("fps", 8), cfg.get("fit", "explored")
+    if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not 0.1 <= scale <= 4.0:
+        raise ValueError(f"scale must lie in [0.1, 4], got {scale!r}")
+    if isinstance(fps, bool) or not isinstance(fps, (int, float)) or not 0 < fps <= 60:
+        raise ValueError(f"fps must lie in (0, 60], got {fps!r}")
+    if fit not in ("explored", "house"):
+        raise ValueError(f"fit must be 'explored' or 'house', got {fit!r}")
     episodes = None
     if cfg.get("episodes_file"):
         from navfusion.sim.episodes import load_episodes
@@ -501,10 +510,10 @@ def make_video(cfg: Mapping) -> dict:
     agent = build_agent(cfg["agent"], world.config, seed=cfg["seed"], checkpoint=cfg.get("checkpoint"))
     try:
         frames, record = record_episode(world, agent, cfg["episode"], cfg["agent"]["name"], cfg["every"],
-                                        float(cfg.get("scale", 1.0)), str(cfg.get("fit", "explored")))
+                                        float(scale), fit)
     finally:
         world.close()
-    video = write_video(out, frames, float(cfg.get("fps", 8)))
+    video = write_video(out, frames, float(fps))
     from PIL import Image
 
     png = out.with_suffix(".png")

@@ -15,8 +15,7 @@ import json
 import math
 from pathlib import Path
 
-# _COLUMNS / _cell: format_table's own column titles and cells, so sweep rows read the same.
-from navfusion.sim.metrics import METRICS, _COLUMNS, _cell, aggregate, format_table
+from navfusion.sim.metrics import COLUMNS, METRICS, aggregate, format_cell, format_table
 
 EPISODES_JSONL = "episodes.jsonl"
 EPISODES_LIST = "episodes.json"
@@ -173,11 +172,14 @@ def sweep_table(run_dirs: Sequence, metrics: Sequence[str] = TABLE_METRICS) -> s
     and its overall mean ± 95 % half-width per metric."""
     if len(run_dirs) == 0:
         raise ValueError("no runs to tabulate")
-    header = "| run | agent | episodes | " + " | ".join(_COLUMNS[k][0] for k in metrics) + " |"
+    unknown = [k for k in metrics if k not in COLUMNS]
+    if unknown:
+        raise ValueError(f"unknown metrics {unknown}; expected some of {list(COLUMNS)}")
+    header = "| run | agent | episodes | " + " | ".join(COLUMNS[k][0] for k in metrics) + " |"
     lines = [header, "|" + "---|" * (len(metrics) + 3)]
     for d in run_dirs:
         doc = load_summary(d)
-        cells = " | ".join(_cell(doc["metrics"][k], k) for k in metrics)
+        cells = " | ".join(format_cell(doc["metrics"][k], k) for k in metrics)
         lines.append(f"| {Path(d).name} | {doc.get('agent')} | {doc['count']} | {cells} |")
     return "\n".join(lines)
 
