@@ -144,7 +144,11 @@ class _HouseCache:
         self.motion = AgentMotion(self.grid, sliding=config.sliding, actuation_noise=config.actuation_noise,
                                   controller=config.controller)
         # the noisy predictor's persistent traits are per house
-        self.predictor = make_predictor(config.predictor, category_set, seed=house.seed, **config.predictor_kwargs)
+        kwargs = dict(config.predictor_kwargs)
+        if config.predictor == "noisy":
+            # Non-goal objects are then mistaken for what they resemble (a stool for a chair).
+            kwargs.setdefault("instance_kinds", [o.kind for o in house.objects])
+        self.predictor = make_predictor(config.predictor, category_set, seed=house.seed, **kwargs)
         self._goals = {}
         self._category_set = category_set
 
