@@ -20,6 +20,15 @@ void check_rows(const py::array& a, py::ssize_t cols, const char* name) {
     throw navfusion::InputError(std::string(name) + " must have shape (N, " + std::to_string(cols) + ")");
 }
 
+// points (N, 3) and probs (N, M) with the same N; returns N.
+int64_t check_points(const PointMap& m, const FloatArray& points, const FloatArray& probs) {
+  check_rows(points, 3, "points");
+  check_rows(probs, m.config().num_classes, "probs");
+  if (points.shape(0) != probs.shape(0))
+    throw navfusion::InputError("points and probs must have the same number of rows");
+  return points.shape(0);
+}
+
 }  // namespace
 
 PYBIND11_MODULE(_fusion, m) {
@@ -50,13 +59,9 @@ PYBIND11_MODULE(_fusion, m) {
       .def("__len__", &PointMap::size)
       .def("integrate",
            [](PointMap& self, FloatArray points, FloatArray probs) {
-             check_rows(points, 3, "points");
-             check_rows(probs, self.config().num_classes, "probs");
-             if (points.shape(0) != probs.shape(0))
-               throw navfusion::InputError("points and probs must have the same number of rows");
+             const int64_t n = check_points(self, points, probs);
              const float* pp = points.data();
              const float* pr = probs.data();
-             const int64_t n = points.shape(0);
              py::gil_scoped_release nogil;
              return self.integrate(pp, pr, n);
            })
@@ -80,13 +85,9 @@ PYBIND11_MODULE(_fusion, m) {
            })
       .def("insert_unmerged",
            [](PointMap& self, FloatArray points, FloatArray probs) {
-             check_rows(points, 3, "points");
-             check_rows(probs, self.config().num_classes, "probs");
-             if (points.shape(0) != probs.shape(0))
-               throw navfusion::InputError("points and probs must have the same number of rows");
+             const int64_t n = check_points(self, points, probs);
              const float* pp = points.data();
              const float* pr = probs.data();
-             const int64_t n = points.shape(0);
              py::gil_scoped_release nogil;
              self.insert_unmerged(pp, pr, n);
            })
