@@ -21,7 +21,7 @@ checkpoint: null
 out: episode_${episode}.gif   # .gif (Pillow) or .mp4 (OpenCV; GIF when cv2 is missing)
 every: 2              # keep a frame every `every` steps (plus the first and the last)
 fps: 8
-scale: 1.0            # frame size factor (1.0: 680 x ~430 px)
+scale: 1.0            # frame size factor (1.0: 680 x 418 px)
 fit: explored          # panels frame what the episode explores (played twice) | house
 ply: true             # also export the final point map as PLY
 

@@ -95,6 +95,7 @@ def test_another_seed_plays_other_episodes(one_worker, tmp_path):
 
 @pytest.mark.parametrize("overrides, error, match", [
     (["agent.name=teleport"], ValueError, "unknown agent"),
+    (["agent=_base"], ValueError, "agent.name"),
     (["agent.name=policy+fixed3d"], ValueError, "agent=learned"),
     (["agent=learned"], ValueError, "checkpoint"),
     (["agent=learned", "checkpoint=/nonexistent/ckpt.pt"], ValueError, "not a file"),
@@ -114,9 +115,8 @@ def test_another_seed_plays_other_episodes(one_worker, tmp_path):
     (["episodes_file=/nonexistent/episodes.json"], ValueError, "cannot read episode file"),
 ])
 def test_bad_configs_raise(tmp_path, overrides, error, match):
-    cfg = compose_eval([f"out={tmp_path}", *SMALL, *overrides])
     with pytest.raises(error, match=match):
-        evaluate(cfg)
+        evaluate(compose_eval([f"out={tmp_path}", *SMALL, *overrides]))
     assert not (tmp_path / report.SUMMARY_JSON).exists()
 
 

@@ -198,11 +198,16 @@ def _run_parallel(cfg, episodes, chunks, workers: int, bar: _Progress) -> list[d
         with futures.ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker,
                                          initargs=(cfg, episodes, progress)) as pool:
             pending = {pool.submit(_run_chunk, c) for c in chunks}
-            while pending:
-                done, pending = futures.wait(pending, timeout=0.25, return_when=futures.FIRST_COMPLETED)
-                _drain(progress, bar)
-                for f in done:
-                    records.extend(f.result())  # re-raises a worker's exception here
+            try:
+                while pending:
+                    done, pending = futures.wait(pending, timeout=0.25, return_when=futures.FIRST_COMPLETED)
+                    _drain(progress, bar)
+                    for f in done:
+                        records.extend(f.result())  # re-raises a worker's exception here
+            except BaseException:
+                for f in pending:  # chunks not started yet; running ones end with their chunk
+                    f.cancel()
+                raise
             _drain(progress, bar)
     finally:
         for k, v in saved.items():
@@ -225,7 +230,10 @@ def _drain(progress, bar: _Progress) -> None:
 # ------------------------------------------------------------------------------ the run
 def evaluate(cfg) -> dict:
     """Run the evaluation described by `cfg` (the eval config: a DictConfig or a mapping),
-    write its files into cfg.out and return the summary document (see `report`)."""
+    write its files into cfg.out and return the summary document (see `report`).
+
+    With workers > 1 the workers are spawned processes, so a script calling this must guard
+    its entry point with `if __name__ == "__main__":` (the spawned workers import it)."""
     cfg = check_config(plain_config(cfg))
     indices, houses, episodes = episode_plan(cfg)
     # Build one agent and world here first: a bad agent or world config fails before any
@@ -237,7 +245,7 @@ def evaluate(cfg) -> dict:
     chunks = chunks_by_house(houses, workers)
     workers = min(workers, len(chunks))
     name = cfg["agent"]["name"]
-    log.info("eval %s: %d episodes (%s, %d houses), %d worker(s) -> %s", name, len(indices),
+    log.info("eval %s: %d episode(s) (%s, %d house(s)), %d worker(s) -> %s", name, len(indices),
              cfg["episodes_file"] or f"split {cfg['split']}", len(set(houses)), workers, out)
     bar = _Progress(len(indices), name, bool(cfg["progress"]))
     t0 = time.perf_counter()
@@ -246,6 +254,7 @@ def evaluate(cfg) -> dict:
             records = _run_serial(cfg, episodes, chunks, bar, player)
         else:
             player[0].close()
+            del player  # the workers build their own; free this agent's maps
             records = _run_parallel(cfg, episodes, chunks, workers, bar)
     finally:
         bar.close()
