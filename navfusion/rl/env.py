@@ -109,6 +109,18 @@ def downsample_map(window: np.ndarray, size: int) -> np.ndarray:
     return window.reshape(c, size, f, size, f).max(axis=(2, 4))
 
 
+def policy_inputs(agent, map_size: int, seed: int) -> dict:
+    """The agent's policy observation with its map max-pooled to map_size (see the keys above)."""
+    po = agent.policy_observation(seed=seed)
+    po["map"] = downsample_map(po["map"], map_size)
+    return po
+
+
+def decision_seed(episode_seed: int, decision: int) -> int:
+    """Seed of the point sample of one decision, so that observations are reproducible."""
+    return int(episode_seed) * 1024 + int(decision) % 1024
+
+
 class NavMacroEnv(EnvBase):
     """N ObjectNav episodes stepped one decision at a time (see the module docstring).
 
@@ -210,10 +222,7 @@ class NavMacroEnv(EnvBase):
         self._obs[i], self._entry[i], self._decisions[i] = obs, entry, 0
 
     def _observe(self, i: int) -> dict:
-        agent = self.agents[i]
-        # A seed per (episode, decision) makes the point sample reproducible.
-        po = agent.policy_observation(seed=int(self._entry[i]) * 1024 + int(self._decisions[i]) % 1024)
-        po["map"] = downsample_map(po["map"], self.map_size)
+        po = policy_inputs(self.agents[i], self.map_size, decision_seed(self._entry[i], self._decisions[i]))
         self._policy_obs[i] = po
         return po
 
@@ -317,6 +326,25 @@ def reward_from_config(reward) -> RewardConfig:
     return RewardConfig(**dict(reward))
 
 
+def agent_config_for(world: WorldConfig, agent: dict) -> AgentConfig:
+    """AgentConfig from `agent` (AgentConfig fields) with the camera, the category count and
+    the 2D map's depth range taken from `world` unless given."""
+    kwargs = dict(agent)
+    known = {f.name for f in fields(AgentConfig)}
+    bad = sorted(set(kwargs) - known)
+    if bad:
+        raise ValueError(f"unknown AgentConfig keys {bad}; expected some of {sorted(known)}")
+    kwargs.setdefault("num_categories", get_category_set(world.category_set).num_categories)
+    for key, value in (("width", world.width), ("height", world.height), ("hfov_deg", world.hfov_deg),
+                       ("camera_height_m", world.camera_height)):
+        kwargs.setdefault(key, value)
+    # Depth readings at the sensor's range are "no return": they clear the view in the 2D map.
+    kwargs["map_kwargs"] = {"max_depth_m": world.max_depth, **dict(kwargs.get("map_kwargs") or {})}
+    if "link_radius_m" in kwargs:
+        kwargs["link_radius_m"] = tuple(kwargs["link_radius_m"])
+    return AgentConfig(**kwargs)
+
+
 def make_env(env_cfg: dict, worker: int = 0, num_workers: int = 1) -> NavMacroEnv:
     """A NavMacroEnv from plain dicts (a resolved hydra `env` group):
 
@@ -331,15 +359,32 @@ def make_env(env_cfg: dict, worker: int = 0, num_workers: int = 1) -> NavMacroEn
     if unknown:
         raise ValueError(f"unknown env config keys {unknown}; expected some of {sorted(known)}")
     world = WorldConfig.from_dict(dict(cfg.get("world", {})))
-    agent_kwargs = dict(cfg.get("agent", {}))
-    agent_kwargs.setdefault("num_categories", get_category_set(world.category_set).num_categories)
-    agent_kwargs.setdefault("width", world.width)
-    agent_kwargs.setdefault("height", world.height)
-    agent_known = {f.name for f in fields(AgentConfig)}
-    bad = sorted(set(agent_kwargs) - agent_known)
-    if bad:
-        raise ValueError(f"unknown AgentConfig keys {bad}; expected some of {sorted(agent_known)}")
-    return NavMacroEnv(world, AgentConfig(**agent_kwargs), int(cfg.get("num_worlds", 1)),
+    return NavMacroEnv(world, agent_config_for(world, cfg.get("agent", {})), int(cfg.get("num_worlds", 1)),
                        goal_set=cfg.get("goal_set", "corners4"), threshold_set=cfg.get("threshold_set", "paper"),
                        reward=reward_from_config(cfg.get("reward", "paper")), map_size=cfg.get("map_size"),
                        worker=worker, num_workers=num_workers, seed=int(cfg.get("seed", 0)))
+
+
+def run_episodes(env: NavMacroEnv, policy, num_episodes: int, device: str | torch.device = "cpu") -> list[dict]:
+    """Play `num_episodes` episodes with `policy` acting greedily (the mode of each head) and
+    return their metrics (dicts of EPISODE_METRICS plus "frames", the low-level steps).
+    Episodes are counted in the order they end; with one world that is the schedule order."""
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    if isinstance(num_episodes, bool) or not isinstance(num_episodes, int) or num_episodes < 1:
+        raise ValueError(f"num_episodes must be a positive int, got {num_episodes!r}")
+    results: list[dict] = []
+    frames = torch.zeros(env.num_worlds, dtype=torch.int64)
+    with set_exploration_type(ExplorationType.DETERMINISTIC), torch.no_grad():
+        td = env.reset()
+        while len(results) < num_episodes:
+            td = policy(td.to(device)).to("cpu")
+            td, td_next = env.step_and_maybe_reset(td)
+            nxt = td.get("next")
+            frames += nxt.get("low_level_steps").reshape(-1)
+            for i in nxt.get("done").reshape(-1).nonzero().reshape(-1).tolist():
+                results.append({**{k: float(nxt.get(("episode", k))[i]) for k in EPISODE_METRICS},
+                                "frames": int(frames[i])})
+                frames[i] = 0
+            td = td_next
+    return results[:num_episodes]

@@ -1,0 +1,20 @@
+# The paper's observation sizes (4096 points, the full 240x240 map) with 8 worlds per
+# collector; for a GPU machine with many cores (collector=process).
+num_worlds: 8
+map_size: 240
+seed: ${seed}
+goal_set: corners4
+threshold_set: paper
+reward: paper
+world:
+  split: train
+  category_set: mp3d21
+  width: 160
+  height: 120
+  max_steps: 500
+  predictor: noisy
+  episodes_per_house: 10
+agent:
+  decision_interval: 25
+  points_per_frame: 512
+  observation_points: 4096

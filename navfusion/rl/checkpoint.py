@@ -1,0 +1,89 @@
+"""Training checkpoints: both policies, the optimiser, the run's config and where it stood.
+
+A checkpoint is one `torch.save` file (read back with `weights_only=True`, so loading runs no
+pickled code) holding a dict:
+
+    format      "navfusion-ppo-1"
+    model       state dict of the two heads (`navfusion.rl.networks.make_heads`)
+    optimizer   state dict of the Adam over both heads
+    config      the resolved training config (plain dict: env, model, ppo, ...)
+    iteration   training iterations done; frames: low-level frames collected;
+    decisions   decision steps collected; episodes: episodes finished
+    rng         torch, numpy and python RNG states
+    metrics     the last logged values (float per name)
+
+Files are written to a temporary name and renamed, so a run killed while saving leaves the
+previous checkpoint intact.
+"""
+from __future__ import annotations
+
+import io
+import os
+from pathlib import Path
+import pickle
+import random
+import zipfile
+
+import numpy as np
+import torch
+
+FORMAT = "navfusion-ppo-1"
+REQUIRED = ("format", "model", "optimizer", "config", "iteration", "frames", "decisions", "episodes", "rng")
+
+
+def rng_state() -> dict:
+    """Torch, numpy and python RNG states as tensors / plain values (weights_only-safe)."""
+    name, keys, pos, has_gauss, cached = np.random.get_state()
+    return {"torch": torch.get_rng_state(), "numpy": {"name": name, "keys": torch.from_numpy(keys.astype(np.int64)),
+                                                      "pos": int(pos), "has_gauss": int(has_gauss),
+                                                      "cached": float(cached)},
+            "python": random.getstate()}
+
+
+def set_rng_state(state: dict) -> None:
+    torch.set_rng_state(state["torch"])
+    n = state["numpy"]
+    np.random.set_state((n["name"], n["keys"].numpy().astype(np.uint32), n["pos"], n["has_gauss"], n["cached"]))
+    py = state["python"]
+    random.setstate((py[0], tuple(py[1]), py[2]))
+
+
+def save_checkpoint(path: str | os.PathLike, *, model: torch.nn.Module, optimizer: torch.optim.Optimizer,
+                    config: dict, iteration: int, frames: int, decisions: int, episodes: int,
+                    metrics: dict | None = None) -> Path:
+    """Write a checkpoint to `path` (atomically) and return the path."""
+    path = Path(path)
+    if not isinstance(config, dict):
+        raise TypeError(f"config must be a plain dict (resolve hydra configs first), got {type(config).__name__}")
+    state = {"format": FORMAT, "model": model.state_dict(), "optimizer": optimizer.state_dict(),
+             "config": config, "iteration": int(iteration), "frames": int(frames), "decisions": int(decisions),
+             "episodes": int(episodes), "rng": rng_state(),
+             "metrics": {k: float(v) for k, v in (metrics or {}).items()}}
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    torch.save(state, tmp)
+    os.replace(tmp, path)
+    return path
+
+
+def load_checkpoint(path: str | os.PathLike, map_location: str | torch.device = "cpu") -> dict:
+    """Read a checkpoint written by `save_checkpoint`. A missing file raises
+    FileNotFoundError; a truncated, corrupt or foreign file raises ValueError naming it."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"no checkpoint at {path}")
+    try:
+        state = torch.load(path, map_location=map_location, weights_only=True)
+    except (RuntimeError, EOFError, pickle.UnpicklingError, zipfile.BadZipFile, io.UnsupportedOperation,
+            OSError, ValueError, KeyError, AttributeError) as e:
+        raise ValueError(f"{path}: not a readable navfusion checkpoint ({type(e).__name__}: "
+                         f"{str(e).splitlines()[0] if str(e) else ''})") from None
+    if not isinstance(state, dict) or state.get("format") != FORMAT:
+        found = state.get("format") if isinstance(state, dict) else type(state).__name__
+        raise ValueError(f"{path}: not a navfusion checkpoint (format {found!r}, expected {FORMAT!r})")
+    missing = [k for k in REQUIRED if k not in state]
+    if missing:
+        raise ValueError(f"{path}: checkpoint lacks {missing}")
+    if not isinstance(state["config"], dict):
+        raise ValueError(f"{path}: checkpoint config is a {type(state['config']).__name__}, expected a dict")
+    return state

@@ -1,0 +1,380 @@
+"""navfusion-train: PPO for the exploration and identification policies (paper Sec. 3.5).
+
+    navfusion-train                                    laptop default: 2 worlds, ~15 min on 2 cores
+    navfusion-train preset=release                     the public release's goals, rewards, PPO
+    navfusion-train collector=process collector.num_collectors=16 env=full   a many-core machine
+    navfusion-train resume=outputs/<date>/<time>/checkpoint.pt              continue a killed run
+
+The loop, as in TorchRL's sota PPO: the collector plays decision steps in `NavMacroEnv` →
+GAE per head (each head has its own reward and critic) → both heads' ClipPPOLoss summed on
+minibatches of the flattened batch, one Adam over both, gradient clipping, LR annealing →
+`collector.update_policy_weights_()`. Frames are low-level (simulator) steps, what the paper
+and the release count; a TorchRL "frame" here is a decision step.
+
+Writes into the output directory: checkpoint.pt (every `checkpoint.every` iterations and at the
+end), metrics.csv (one row per iteration), the logger's files under logs/, and prints a summary.
+"""
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # small numpy matmuls slow down a lot with threads
+
+from collections import deque  # noqa: E402
+import copy  # noqa: E402
+import csv  # noqa: E402
+from functools import partial  # noqa: E402
+import math  # noqa: E402
+from pathlib import Path  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+import warnings  # noqa: E402
+
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
+
+with warnings.catch_warnings():
+    warnings.simplefilter("ignore", DeprecationWarning)  # torchrl's import-time notices
+    from torchrl.collectors import Collector
+    from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+    from torchrl.data.replay_buffers.samplers import SamplerWithoutReplacement
+    from torchrl.objectives import ClipPPOLoss
+    from torchrl.objectives.value import GAE
+    from torchrl.record.loggers import get_logger
+
+from navfusion.rl.checkpoint import load_checkpoint, save_checkpoint, set_rng_state  # noqa: E402
+from navfusion.rl.env import EPISODE_METRICS, HEADS, make_env, run_episodes  # noqa: E402
+from navfusion.rl.networks import ModelConfig, make_heads, make_policy  # noqa: E402
+
+# Keys of the config that define a run: a resumed run must match them.
+RUN_KEYS = ("env", "model", "ppo", "seed")
+CSV_COLUMNS = ("iteration", "frames", "decisions", "episodes", "wall_s", "frames_per_s", "collect_s", "update_s", "lr",
+               "success_recent", "spl_recent", "reward_explore", "reward_identify", "loss_explore",
+               "loss_identify", "entropy_explore", "entropy_identify", "eval_success", "eval_spl",
+               "eval_soft_spl", "eval_dts")
+
+
+def train(cfg) -> dict:
+    """Run the training of `cfg` (the hydra config of conf/train.yaml, or a plain dict of the
+    same shape) and return its summary (frames, iterations, eval metrics, paths)."""
+    cfg = _plain(cfg)
+    t_start = time.perf_counter()
+
+    # ---------------------------------------------------------------- setup
+    device = _device(cfg["device"])
+    out = Path(cfg["output_dir"] or _hydra_output_dir() or "outputs/train").resolve()
+    out.mkdir(parents=True, exist_ok=True)
+    env_cfg, ppo = dict(cfg["env"]), cfg["ppo"]
+    state = None
+    if cfg.get("resume"):
+        state = load_checkpoint(cfg["resume"])
+        _check_same_run(state["config"], cfg, cfg["resume"])
+    torch.manual_seed(cfg["seed"])
+    np.random.seed(cfg["seed"])
+    iteration = frames = decisions = episodes = 0
+    if state is not None:
+        iteration, frames, decisions, episodes = (state[k] for k in ("iteration", "frames", "decisions", "episodes"))
+        # New episodes after a resume: every world starts past the episodes played so far.
+        env_cfg["seed"] = int(env_cfg.get("seed", 0)) + episodes
+
+    # ---------------------------------------------------------------- networks
+    probe = make_env(env_cfg)
+    heads = make_heads(probe.num_categories, probe.num_explore_actions, probe.num_identify_actions,
+                       ModelConfig(**cfg["model"])).to(device)
+    probe.close()
+    # Collection runs the policy next to the envs (CPU); updates run on `device`.
+    collect_heads = heads if device.type == "cpu" else copy.deepcopy(heads).to("cpu")
+    collector = make_collector(cfg["collector"], env_cfg, make_policy(collect_heads))
+
+    # ---------------------------------------------------------------- losses
+    advantages, losses = {}, {}
+    for h in HEADS:
+        keys = dict(value=(h, "state_value"), reward=(h, "reward"), advantage=(h, "advantage"),
+                    value_target=(h, "value_target"))
+        advantages[h] = GAE(gamma=ppo["gamma"], lmbda=ppo["lmbda"], value_network=heads[h]["critic"],
+                            average_gae=False, device=device)
+        advantages[h].set_keys(**keys)
+        losses[h] = ClipPPOLoss(heads[h]["actor"], heads[h]["critic"], clip_epsilon=ppo["clip_epsilon"],
+                                entropy_coeff=float(ppo["entropy_coeff"][h]), critic_coeff=ppo["critic_coeff"],
+                                loss_critic_type=ppo["loss_critic_type"],
+                                normalize_advantage=ppo["normalize_advantage"])
+        losses[h].set_keys(action=(h, "action"), sample_log_prob=(h, "action_log_prob"), **keys)
+    optimizer = torch.optim.Adam(heads.parameters(), lr=ppo["lr"], eps=ppo["eps"])
+    batch = int(cfg["collector"]["decisions_per_batch"])
+    buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(batch, device=device),
+                                    sampler=SamplerWithoutReplacement(), batch_size=int(ppo["minibatch_size"]))
+    if state is not None:
+        heads.load_state_dict(state["model"])
+        optimizer.load_state_dict(state["optimizer"])
+        set_rng_state(state["rng"])
+        _sync_weights(heads, collect_heads, collector)
+
+    # ---------------------------------------------------------------- logging
+    logger = get_logger(cfg["logger"]["backend"], logger_name=str(out / "logs"),
+                        experiment_name=cfg["logger"]["exp_name"])
+    metrics_csv = out / "metrics.csv"
+    recent = deque(maxlen=20)  # the last finished training episodes
+    total = int(cfg["collector"]["total_frames"])
+    bar = _progress(total, frames)
+    checkpoint_path = out / "checkpoint.pt"
+    eval_results: list[dict] = []
+    row: dict = {}
+
+    # ---------------------------------------------------------------- the loop
+    t_iter = time.perf_counter()
+    for data in collector:
+        t_collected = time.perf_counter()
+        nxt = data.get("next")
+        new_frames = int(nxt.get("low_level_steps").sum())
+        frames, decisions, iteration = frames + new_frames, decisions + data.numel(), iteration + 1
+        done = nxt.get("done").squeeze(-1)
+        episodes += int(done.sum())
+        for i in done.nonzero().tolist():
+            recent.append({k: float(nxt.get(("episode", k))[tuple(i)]) for k in EPISODE_METRICS})
+
+        lr = ppo["lr"] * (max(0.0, 1.0 - frames / total) if ppo["anneal_lr"] else 1.0)
+        for group in optimizer.param_groups:
+            group["lr"] = lr
+        data = data.to(device)
+        with torch.no_grad():  # advantages once per batch, as in CleanRL
+            for h in HEADS:
+                advantages[h](data)
+        buffer.empty()
+        buffer.extend(data.reshape(-1))
+        sums = {f"{k}_{h}": 0.0 for h in HEADS for k in ("loss", "entropy")}
+        steps = 0
+        for _ in range(int(ppo["epochs"])):
+            for minibatch in buffer:
+                loss = 0.0
+                for h in HEADS:
+                    terms = losses[h](minibatch)
+                    head_loss = terms["loss_objective"] + terms["loss_critic"] + terms["loss_entropy"]
+                    loss = loss + head_loss
+                    sums[f"loss_{h}"] += float(head_loss)
+                    sums[f"entropy_{h}"] += float(terms["entropy"])
+                optimizer.zero_grad()
+                loss.backward()
+                torch.nn.utils.clip_grad_norm_(heads.parameters(), ppo["max_grad_norm"])
+                optimizer.step()
+                steps += 1
+        _sync_weights(heads, collect_heads, collector)
+
+        # ------------------------------------------------------------ log, eval, checkpoint
+        t_updated = time.perf_counter()
+        row = {"iteration": iteration, "frames": frames, "decisions": decisions, "episodes": episodes,
+               "wall_s": t_updated - t_start, "frames_per_s": new_frames / (t_updated - t_iter),
+               "collect_s": t_collected - t_iter, "update_s": t_updated - t_collected, "lr": lr,
+               "success_recent": _mean(recent, "success"), "spl_recent": _mean(recent, "spl"),
+               **{f"reward_{h}": float(nxt.get((h, "reward")).mean()) for h in HEADS},
+               **{k: v / max(steps, 1) for k, v in sums.items()}}
+        every = int(cfg["eval"]["every"])
+        if every > 0 and iteration % every == 0:
+            eval_results = evaluate(heads, env_cfg, cfg["eval"], cfg["seed"], device)
+            row.update(_eval_row(eval_results))
+        _log(logger, metrics_csv, row, frames)
+        bar.update(new_frames)
+        bar.set_postfix(fps=f"{row['frames_per_s']:.0f}", success=f"{row['success_recent']:.2f}",
+                        spl=f"{row['spl_recent']:.3f}", refresh=False)
+        finished = frames >= total
+        if iteration % int(cfg["checkpoint"]["every"]) == 0 or finished:
+            save_checkpoint(checkpoint_path, model=heads, optimizer=optimizer, config=_run_config(cfg),
+                            iteration=iteration, frames=frames, decisions=decisions, episodes=episodes,
+                            metrics=_numbers(row))
+        t_iter = time.perf_counter()
+        if finished:
+            break
+    bar.close()
+    collector.shutdown()
+
+    # ---------------------------------------------------------------- final evaluation
+    if int(cfg["eval"]["episodes"]) > 0:
+        eval_results = evaluate(heads, env_cfg, cfg["eval"], cfg["seed"], device)
+        row = {**row, **_eval_row(eval_results)}
+        _log(logger, metrics_csv, {"iteration": iteration, "frames": frames, "decisions": decisions,
+                                   "episodes": episodes, "wall_s": time.perf_counter() - t_start,
+                                   **_eval_row(eval_results)}, frames)
+    save_checkpoint(checkpoint_path, model=heads, optimizer=optimizer, config=_run_config(cfg),
+                    iteration=iteration, frames=frames, decisions=decisions, episodes=episodes,
+                    metrics=_numbers(row))
+    summary = {"iterations": iteration, "frames": frames, "decisions": decisions, "episodes": episodes,
+               "wall_s": time.perf_counter() - t_start, "train_success_recent": _mean(recent, "success"),
+               "train_spl_recent": _mean(recent, "spl"), "eval": _eval_row(eval_results),
+               "eval_episodes": len(eval_results), "checkpoint": str(checkpoint_path),
+               "metrics_csv": str(metrics_csv), "output_dir": str(out), "device": str(device)}
+    print(_summary_text(summary))
+    return summary
+
+
+# -------------------------------------------------------------------- the parts
+def make_collector(collector_cfg: dict, env_cfg: dict, policy):
+    """The TorchRL Collector of `collector_cfg` (backend direct | process | ray)."""
+    backend = collector_cfg["backend"]
+    if backend not in ("direct", "process", "ray"):
+        raise ValueError(f"collector.backend={backend!r} is unknown; expected 'direct', 'process' or 'ray'")
+    workers = 1 if backend == "direct" else int(collector_cfg["num_collectors"])
+    per_batch, worlds = int(collector_cfg["decisions_per_batch"]), int(env_cfg["num_worlds"])
+    if workers < 1 or per_batch < 1 or per_batch % (workers * worlds):
+        raise ValueError(f"collector.decisions_per_batch={per_batch} must be a positive multiple of "
+                         f"num_collectors x env.num_worlds = {workers} x {worlds}")
+    kwargs = dict(frames_per_batch=per_batch, total_frames=-1, policy_device=collector_cfg["policy_device"],
+                  env_device="cpu", storing_device="cpu", auto_register_policy_transforms=False, trust_policy=True)
+    if backend == "direct":
+        return Collector(partial(make_env, env_cfg), policy, backend="direct", **kwargs)
+    factories = [partial(make_worker_env, env_cfg, w, workers) for w in range(workers)]
+    if backend == "process":
+        return Collector(factories, policy, backend="process", sync=bool(collector_cfg.get("sync", True)), **kwargs)
+    import ray
+
+    rc = collector_cfg.get("ray") or {}
+    if not ray.is_initialized():
+        init = {"address": rc["address"]} if rc.get("address") else {"num_cpus": rc.get("num_cpus")}
+        ray.init(include_dashboard=False, log_to_driver=False, **init)
+    remote = {"num_cpus": float(rc.get("actor_cpus", 1)), "memory": int(float(rc.get("actor_memory_gb", 1.0)) * 2**30)}
+    inner = {k: kwargs.pop(k) for k in ("auto_register_policy_transforms", "trust_policy")}
+    kwargs["total_frames"] = 2**62  # RayCollector stops at once on -1 ("endless" elsewhere)
+    return Collector(factories, policy, backend="ray", sync=bool(collector_cfg.get("sync", True)),
+                     backend_options={"remote_configs": remote, "collector_kwargs": inner}, **kwargs)
+
+
+def make_worker_env(env_cfg: dict, worker: int, num_workers: int):
+    """A collector worker's env: one thread for numpy and torch (the workers share the cores),
+    its own houses and its own torch seed for the policy's samples."""
+    os.environ["OPENBLAS_NUM_THREADS"] = "1"
+    torch.set_num_threads(1)
+    torch.manual_seed(int(env_cfg.get("seed", 0)) * 1009 + worker)
+    return make_env(env_cfg, worker=worker, num_workers=num_workers)
+
+
+def evaluate(heads, env_cfg: dict, eval_cfg: dict, seed: int, device) -> list[dict]:
+    """Greedy episodes on one world of the eval split (the same episodes every time)."""
+    world = {**env_cfg["world"], "split": eval_cfg["split"], "episodes_per_house": int(eval_cfg["episodes_per_house"])}
+    env = make_env({**env_cfg, "world": world, "num_worlds": 1, "seed": int(seed)})
+    was_training = heads.training
+    heads.eval()
+    try:
+        return run_episodes(env, make_policy(heads), int(eval_cfg["episodes"]), device=device)
+    finally:
+        heads.train(was_training)
+        env.close()
+
+
+def _sync_weights(heads, collect_heads, collector) -> None:
+    if collect_heads is not heads:
+        collect_heads.load_state_dict(heads.state_dict())
+    collector.update_policy_weights_()
+
+
+# -------------------------------------------------------------------- config and output helpers
+def _plain(cfg) -> dict:
+    try:
+        from omegaconf import DictConfig, OmegaConf
+
+        if isinstance(cfg, DictConfig):
+            return OmegaConf.to_container(cfg, resolve=True)
+    except ImportError:  # pragma: no cover - hydra-core is a dependency
+        pass
+    if not isinstance(cfg, dict):
+        raise TypeError(f"cfg must be a hydra DictConfig or a dict, got {type(cfg).__name__}")
+    return copy.deepcopy(cfg)
+
+
+def _run_config(cfg: dict) -> dict:
+    return {k: v for k, v in cfg.items() if k != "resume"}
+
+
+def _check_same_run(saved: dict, cfg: dict, path) -> None:
+    diff = [k for k in RUN_KEYS if saved.get(k) != cfg.get(k)]
+    if diff:
+        raise ValueError(f"resume={path}: the checkpoint was written with other {diff} settings; resume with "
+                         f"the same config (saved {({k: saved.get(k) for k in diff})})")
+
+
+def _device(name: str) -> torch.device:
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    try:
+        return torch.device(name)
+    except RuntimeError:
+        raise ValueError(f"device={name!r} is not a torch device; expected 'auto', 'cpu' or 'cuda[:k]'") from None
+
+
+def _hydra_output_dir() -> str | None:
+    try:
+        from hydra.core.hydra_config import HydraConfig
+
+        return HydraConfig.get().runtime.output_dir if HydraConfig.initialized() else None
+    except ImportError:  # pragma: no cover
+        return None
+
+
+def _progress(total: int, initial: int):
+    from tqdm import tqdm
+
+    return tqdm(total=total, initial=min(initial, total), unit="frame", unit_scale=True, dynamic_ncols=True,
+                desc="navfusion-train", disable=None)
+
+
+def _mean(rows, key: str) -> float:
+    return float(np.mean([r[key] for r in rows])) if rows else math.nan
+
+
+def _eval_row(results: list[dict]) -> dict:
+    return {f"eval_{k}": _mean(results, k) for k in EPISODE_METRICS} if results else {}
+
+
+def _numbers(row: dict) -> dict:
+    return {k: float(v) for k, v in row.items() if isinstance(v, (int, float))}
+
+
+def _log(logger, path: Path, row: dict, frames: int) -> None:
+    if logger is not None:
+        for k, v in _numbers(row).items():
+            if k not in ("iteration", "frames") and math.isfinite(v):
+                logger.log_scalar(k, v, step=frames)
+    new = not path.exists()
+    with open(path, "a", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=CSV_COLUMNS, extrasaction="ignore")
+        if new:
+            writer.writeheader()
+        writer.writerow({k: row.get(k, "") for k in CSV_COLUMNS})
+
+
+def _summary_text(s: dict) -> str:
+    ev = s["eval"]
+    lines = [f"navfusion-train: {s['frames']} frames ({s['decisions']} decisions, {s['episodes']} episodes) in "
+             f"{s['iterations']} iterations, {s['wall_s'] / 60:.1f} min on {s['device']}",
+             f"  train (last {min(s['episodes'], 20)} episodes): success {s['train_success_recent']:.3f}, "
+             f"SPL {s['train_spl_recent']:.3f}"]
+    if ev:
+        lines.append(f"  eval ({s['eval_episodes']} val episodes): success {ev['eval_success']:.3f}, SPL "
+                     f"{ev['eval_spl']:.3f}, SoftSPL {ev['eval_soft_spl']:.3f}, DTS {ev['eval_dts']:.2f} m")
+    lines += [f"  checkpoint {s['checkpoint']}", f"  metrics    {s['metrics_csv']}"]
+    return "\n".join(lines)
+
+
+# -------------------------------------------------------------------- entry point
+def _hydra_task(cfg) -> None:
+    train(cfg)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """The `navfusion-train` command. argv: Hydra overrides (None reads sys.argv)."""
+    import hydra
+
+    from navfusion._conf import conf_dir
+
+    entry = hydra.main(config_path=str(conf_dir("train.yaml")), config_name="train", version_base=None)(_hydra_task)
+    if argv is None:
+        entry()
+        return 0
+    saved = sys.argv
+    sys.argv = [saved[0] if saved else "navfusion-train", *argv]
+    try:
+        entry()
+    finally:
+        sys.argv = saved
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
