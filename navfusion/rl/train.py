@@ -150,8 +150,8 @@ def train(cfg) -> dict:
                     terms = losses[h](minibatch)
                     head_loss = terms["loss_objective"] + terms["loss_critic"] + terms["loss_entropy"]
                     loss = loss + head_loss
-                    sums[f"loss_{h}"] += float(head_loss)
-                    sums[f"entropy_{h}"] += float(terms["entropy"])
+                    sums[f"loss_{h}"] += float(head_loss.detach())
+                    sums[f"entropy_{h}"] += float(terms["entropy"].detach())
                 optimizer.zero_grad()
                 loss.backward()
                 torch.nn.utils.clip_grad_norm_(heads.parameters(), ppo["max_grad_norm"])
@@ -232,8 +232,10 @@ def make_collector(collector_cfg: dict, env_cfg: dict, policy):
     remote = {"num_cpus": float(rc.get("actor_cpus", 1)), "memory": int(float(rc.get("actor_memory_gb", 1.0)) * 2**30)}
     inner = {k: kwargs.pop(k) for k in ("auto_register_policy_transforms", "trust_policy")}
     kwargs["total_frames"] = 2**62  # RayCollector stops at once on -1 ("endless" elsewhere)
-    return Collector(factories, policy, backend="ray", sync=bool(collector_cfg.get("sync", True)),
-                     backend_options={"remote_configs": remote, "collector_kwargs": inner}, **kwargs)
+    collector = Collector(factories, policy, backend="ray", sync=bool(collector_cfg.get("sync", True)),
+                          backend_options={"remote_configs": remote, "collector_kwargs": inner}, **kwargs)
+    collector.update_policy_weights_(policy)  # Ray's weight sync starts with a first explicit push
+    return collector
 
 
 def make_worker_env(env_cfg: dict, worker: int, num_workers: int):

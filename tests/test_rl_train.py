@@ -1,0 +1,226 @@
+"""navfusion-train: a two-iteration run, checkpoints (kill and resume, corrupt files), the
+collector backends, seeding, the PPO loss on two heads, and the learned agent."""
+from __future__ import annotations
+
+import csv
+import os
+from pathlib import Path
+import subprocess
+import sys
+import time
+import warnings
+
+import pytest
+import torch
+
+warnings.filterwarnings("ignore", category=DeprecationWarning)
+from hydra import compose, initialize_config_dir  # noqa: E402
+
+from navfusion._conf import conf_dir  # noqa: E402
+from navfusion.rl.checkpoint import load_checkpoint, save_checkpoint  # noqa: E402
+from navfusion.rl.env import make_env, run_episodes  # noqa: E402
+from navfusion.rl.learned import make_learned_agent  # noqa: E402
+from navfusion.rl.networks import ModelConfig, make_heads, make_policy  # noqa: E402
+from navfusion.rl.train import make_collector, train  # noqa: E402
+
+TINY = ["env.num_worlds=2", "env.map_size=60", "env.world.width=64", "env.world.height=48",
+        "env.world.category_set=gibson6", "env.world.max_steps=40", "env.world.episodes_per_house=3",
+        "env.agent.decision_interval=5", "env.agent.observation_points=128", "env.agent.points_per_frame=128",
+        "collector.decisions_per_batch=8", "ppo.minibatch_size=4", "ppo.epochs=2",
+        "model.hidden=32", "model.feature=32", "eval.episodes=1", "logger=csv"]
+
+
+def compose_cfg(*overrides):
+    with initialize_config_dir(config_dir=str(conf_dir("train.yaml")), version_base=None):
+        return compose("train", overrides=[*TINY, *overrides])
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    out = tmp_path_factory.mktemp("train")
+    summary = train(compose_cfg("collector.total_frames=80", f"output_dir={out}"))
+    return out, summary
+
+
+def test_two_iterations_write_checkpoint_metrics_and_summary(trained, capsys):
+    out, s = trained
+    assert s["iterations"] == 2 and s["frames"] >= 80 and s["decisions"] == 16
+    rows = list(csv.DictReader(open(out / "metrics.csv")))
+    assert [int(r["iteration"]) for r in rows] == [1, 2, 2]  # two iterations, then the final evaluation
+    assert rows[-1]["eval_spl"] != "" and 0.0 <= float(rows[-1]["eval_spl"]) <= 1.0
+    assert float(rows[0]["entropy_explore"]) == pytest.approx(torch.log(torch.tensor(4.0)).item(), abs=0.05)
+    assert (out / "logs" / "ppo" / "scalars" / "frames_per_s.csv").is_file()
+    state = load_checkpoint(out / "checkpoint.pt")
+    assert state["iteration"] == 2 and state["frames"] == s["frames"]
+    assert state["config"]["env"]["world"]["category_set"] == "gibson6"
+
+
+def test_training_changes_the_weights_and_learned_agent_replays_the_env(trained):
+    out, _ = trained
+    state = load_checkpoint(out / "checkpoint.pt")
+    torch.manual_seed(0)  # the initial weights of the run (seed 0)
+    fresh = make_heads(6, 4, 10, ModelConfig(32, 32))
+    assert all(v.shape == fresh.state_dict()[k].shape for k, v in state["model"].items())
+    assert any(not torch.equal(v, fresh.state_dict()[k]) for k, v in state["model"].items())
+    # The learned agent outside TorchRL plays the same greedy episode as the env does.
+    from navfusion.sim.world import ObjectNavWorld
+
+    agent = make_learned_agent(out / "checkpoint.pt", seed=0)
+    world = ObjectNavWorld(agent.world_config)
+    obs = world.reset(seed=0)
+    agent.reset(obs, seed=0)
+    done, n = False, 0
+    while not done:
+        obs, done, info = world.step(agent.act(obs))
+        n += 1
+    env = make_env({**state["config"]["env"], "num_worlds": 1, "seed": 0})
+    ref = run_episodes(env, make_policy(agent.heads), 1)[0]
+    assert n == ref["frames"]
+    assert info["metrics"]["spl"] == pytest.approx(ref["spl"], abs=1e-6)
+    assert info["metrics"]["dts"] == pytest.approx(ref["dts"], abs=1e-5)
+    assert agent.timings["policy"] > 0
+
+
+def test_corrupt_checkpoints_raise_clear_errors(trained, tmp_path):
+    out, _ = trained
+    good = (out / "checkpoint.pt").read_bytes()
+    truncated = tmp_path / "truncated.pt"
+    truncated.write_bytes(good[: len(good) // 2])
+    garbage = tmp_path / "garbage.pt"
+    garbage.write_bytes(os.urandom(4096))
+    foreign = tmp_path / "foreign.pt"
+    torch.save({"weights": torch.zeros(3)}, foreign)
+    for path in (truncated, garbage):
+        with pytest.raises(ValueError, match="not a readable navfusion checkpoint"):
+            load_checkpoint(path)
+        with pytest.raises(ValueError, match=str(path.name)):
+            make_learned_agent(path)
+    with pytest.raises(ValueError, match="format"):
+        load_checkpoint(foreign)
+    with pytest.raises(FileNotFoundError):
+        load_checkpoint(tmp_path / "missing.pt")
+    with pytest.raises(ValueError, match="not a readable"):
+        train(compose_cfg(f"resume={truncated}", f"output_dir={tmp_path / 'r'}"))
+
+
+def test_resume_needs_the_same_config(trained, tmp_path):
+    out, _ = trained
+    with pytest.raises(ValueError, match=r"other \['ppo'\]"):
+        train(compose_cfg("ppo.lr=1e-3", f"resume={out / 'checkpoint.pt'}", f"output_dir={tmp_path}"))
+
+
+def test_kill_then_resume_continues_from_the_saved_step(tmp_path):
+    run_dir = tmp_path / "killed"
+    ckpt = run_dir / "checkpoint.pt"
+    args = [*TINY, "collector.total_frames=100000", "checkpoint.every=1", f"output_dir={run_dir}",
+            f"hydra.run.dir={tmp_path / 'hydra'}"]
+    proc = subprocess.Popen([sys.executable, "-m", "navfusion.rl.train", *args], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, env={**os.environ, "OPENBLAS_NUM_THREADS": "1"})
+    try:
+        deadline = time.time() + 120
+        while not ckpt.exists():
+            assert proc.poll() is None, proc.stderr.read().decode()[-2000:]
+            assert time.time() < deadline, "no checkpoint within 120 s"
+            time.sleep(0.2)
+        time.sleep(0.5)
+    finally:
+        proc.kill()  # SIGKILL: no clean shutdown
+        proc.wait()
+    saved = load_checkpoint(ckpt)
+    assert saved["iteration"] >= 1
+    resumed_dir = tmp_path / "resumed"
+    s = train(compose_cfg(f"collector.total_frames={saved['frames'] + 60}", "checkpoint.every=1",
+                          f"resume={ckpt}", f"output_dir={resumed_dir}", "eval.episodes=0"))
+    rows = list(csv.DictReader(open(resumed_dir / "metrics.csv")))
+    assert int(rows[0]["iteration"]) == saved["iteration"] + 1
+    assert int(rows[0]["frames"]) > saved["frames"]
+    assert s["iterations"] > saved["iteration"] and s["frames"] >= saved["frames"] + 60
+    final = load_checkpoint(resumed_dir / "checkpoint.pt")
+    assert final["iteration"] == s["iterations"] and final["episodes"] >= saved["episodes"]
+
+
+ENV_CFG = {"world": {"split": "train", "category_set": "gibson6", "width": 64, "height": 48,
+                     "episodes_per_house": 3, "max_steps": 40},
+           "agent": {"decision_interval": 5, "observation_points": 128, "points_per_frame": 128},
+           "num_worlds": 1, "map_size": 60, "seed": 0}
+
+
+def first_batch(backend: str = "direct", seed: int = 0, **collector):
+    torch.manual_seed(seed)
+    heads = make_heads(6, 4, 10, ModelConfig(32, 32))
+    cfg = {"backend": backend, "num_collectors": 1, "decisions_per_batch": 4, "policy_device": "cpu", **collector}
+    col = make_collector(cfg, {**ENV_CFG, "seed": seed}, make_policy(heads))
+    try:
+        return next(iter(col))
+    finally:
+        col.shutdown()
+
+
+def test_same_seed_gives_the_same_first_batch():
+    a, b, c = first_batch(seed=3), first_batch(seed=3), first_batch(seed=4)
+    assert a.batch_size == (1, 4)
+    for key in ("points", "map", ("explore", "action"), ("identify", "action"), ("next", "explore", "reward")):
+        assert torch.equal(a[key], b[key]), key
+    assert not torch.equal(a["points"], c["points"])
+
+
+def test_ray_backend_collects_one_batch_locally():
+    ray = pytest.importorskip("ray")
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    try:
+        data = first_batch("ray", num_collectors=2, decisions_per_batch=4,
+                           ray={"actor_cpus": 1, "actor_memory_gb": 0.5})
+    finally:
+        ray.shutdown()
+    assert data.numel() == 4
+    assert (data["next", "low_level_steps"] >= 1).all()
+    assert data["explore", "action_log_prob"].shape == data["explore", "action"].shape
+
+
+def test_ppo_loss_per_head_matches_the_clipped_objective():
+    """ClipPPOLoss on nested keys: shapes line up ((B,) log-probs vs (B, 1) advantages) and the
+    objective is the clipped surrogate of that head alone."""
+    from torchrl.objectives import ClipPPOLoss
+
+    torch.manual_seed(0)
+    env = make_env(ENV_CFG)
+    heads = make_heads(6, 4, 10, ModelConfig(16, 16))
+    with torch.no_grad():
+        td = make_policy(heads)(env.reset().expand(6).clone())
+    adv = torch.randn(6, 1)
+    td.set(("explore", "advantage"), adv)
+    td.set(("explore", "action_log_prob"), td["explore", "action_log_prob"] - 0.3 * torch.randn(6))
+    loss = ClipPPOLoss(heads["explore"]["actor"], heads["explore"]["critic"], clip_epsilon=0.2,
+                       entropy_coeff=0.0, critic_coeff=0.0, normalize_advantage=False)
+    loss.set_keys(action=("explore", "action"), sample_log_prob=("explore", "action_log_prob"),
+                  value=("explore", "state_value"), advantage=("explore", "advantage"))
+    out = loss(td.clone())
+    with torch.no_grad():
+        new_lp = heads["explore"]["actor"].get_dist(td.clone()).log_prob(td["explore", "action"])
+    ratio = (new_lp - td["explore", "action_log_prob"]).exp().unsqueeze(-1)
+    ref = -torch.min(ratio * adv, ratio.clamp(0.8, 1.2) * adv).mean()
+    assert float(out["loss_objective"].detach()) == pytest.approx(float(ref), rel=1e-5)
+    env.close()
+
+
+def test_bad_collector_configs_raise():
+    heads = make_heads(6, 4, 10, ModelConfig(16, 16))
+    with pytest.raises(ValueError, match="multiple of"):
+        make_collector({"backend": "direct", "decisions_per_batch": 3, "policy_device": "cpu"},
+                       {**ENV_CFG, "num_worlds": 2}, make_policy(heads))
+    with pytest.raises(ValueError, match="backend"):
+        make_collector({"backend": "mpi", "decisions_per_batch": 4, "policy_device": "cpu"}, ENV_CFG,
+                       make_policy(heads))
+
+
+def test_checkpoint_round_trip(tmp_path):
+    heads = make_heads(6, 4, 10, ModelConfig(16, 16))
+    opt = torch.optim.Adam(heads.parameters(), lr=1e-3)
+    path = save_checkpoint(tmp_path / "c.pt", model=heads, optimizer=opt, config={"a": 1}, iteration=3,
+                           frames=100, decisions=10, episodes=2, metrics={"spl": 0.5})
+    state = load_checkpoint(path)
+    assert (state["iteration"], state["frames"], state["metrics"]["spl"]) == (3, 100, 0.5)
+    assert not Path(str(path) + ".tmp").exists()
+    with pytest.raises(TypeError, match="plain dict"):
+        save_checkpoint(tmp_path / "d.pt", model=heads, optimizer=opt, config=[1], iteration=0, frames=0,
+                        decisions=0, episodes=0)
