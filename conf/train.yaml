@@ -1,7 +1,9 @@
 # navfusion-train: PPO for the exploration and identification policies (navfusion/rl/train.py).
-#   navfusion-train                                   the laptop default (2 worlds, ~15 min on 2 CPU cores)
+#   navfusion-train                                   the laptop default: 2 worker processes x 1 world, 50k frames,
+#                                                     ~8-15 min on 2 CPU cores
+#   navfusion-train collector=direct env.num_worlds=2  everything in one process
 #   navfusion-train preset=release env=full collector=process collector.num_collectors=16
-#   navfusion-train resume=outputs/<date>/<time>/checkpoint.pt
+#   navfusion-train resume=outputs/train/<date>_<time>/checkpoint.pt
 # Groups: env (worlds, agent, observation sizes), model (network widths), ppo (loss and
 # optimiser), collector (backend, batch, frame budget), logger, preset (paper | release: the
 # method's goal set, thresholds, rewards and PPO settings; applied last).
@@ -9,7 +11,7 @@ defaults:
   - env: laptop
   - model: default
   - ppo: default
-  - collector: direct
+  - collector: process
   - logger: csv
   - preset: paper
   - _self_
@@ -21,7 +23,17 @@ resume: null              # a checkpoint.pt of a killed run with the same env/mo
 checkpoint:
   every: 5                # iterations between checkpoints (one is always written at the end)
 eval:
-  every: 0                # iterations between evaluations; 0 = only after training
-  episodes: 2             # val episodes per evaluation (one world, greedy policy)
+  every: 10               # iterations between evaluations; 0 = only after training
+  episodes: 3             # val episodes per evaluation (one world, greedy policy); 0 = none
   split: val
   episodes_per_house: 1   # one episode per val house: every episode is a new house
+
+hydra:
+  job:
+    name: train
+    chdir: false
+  run:
+    dir: outputs/train/${now:%Y-%m-%d_%H-%M-%S}
+  sweep:
+    dir: multirun/train/${now:%Y-%m-%d_%H-%M-%S}
+    subdir: ${hydra.job.num}_${hydra.job.override_dirname}

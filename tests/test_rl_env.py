@@ -11,8 +11,7 @@ warnings.filterwarnings("ignore", category=DeprecationWarning)
 from tensordict import TensorDict  # noqa: E402
 from torchrl.envs.utils import check_env_specs  # noqa: E402
 
-from navfusion.rl.env import (NavMacroEnv, RewardConfig, downsample_map, make_env,  # noqa: E402
-                              reward_from_config)
+from navfusion.rl.env import RewardConfig, downsample_map, make_env, reward_from_config  # noqa: E402
 from navfusion.rl.networks import MapEncoder, ModelConfig, PointNet, make_heads, make_policy  # noqa: E402
 
 MAX_STEPS, INTERVAL = 30, 5

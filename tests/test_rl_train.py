@@ -23,7 +23,7 @@ from navfusion.rl.learned import make_learned_agent  # noqa: E402
 from navfusion.rl.networks import ModelConfig, make_heads, make_policy  # noqa: E402
 from navfusion.rl.train import make_collector, train  # noqa: E402
 
-TINY = ["env.num_worlds=2", "env.map_size=60", "env.world.width=64", "env.world.height=48",
+TINY = ["collector=direct", "env.num_worlds=2", "env.map_size=60", "env.world.width=64", "env.world.height=48",
         "env.world.category_set=gibson6", "env.world.max_steps=40", "env.world.episodes_per_house=3",
         "env.agent.decision_interval=5", "env.agent.observation_points=128", "env.agent.points_per_frame=128",
         "collector.decisions_per_batch=8", "ppo.minibatch_size=4", "ppo.epochs=2",
@@ -224,3 +224,17 @@ def test_checkpoint_round_trip(tmp_path):
     with pytest.raises(TypeError, match="plain dict"):
         save_checkpoint(tmp_path / "d.pt", model=heads, optimizer=opt, config=[1], iteration=0, frames=0,
                         decisions=0, episodes=0)
+
+
+def test_learned_agent_follows_the_world_camera_not_its_categories(trained):
+    from navfusion.sim.world import WorldConfig
+
+    out, _ = trained
+    agent = make_learned_agent(out / "checkpoint.pt", world_config=WorldConfig(category_set="gibson6", width=80,
+                                                                               height=60))
+    assert (agent.config.width, agent.config.height) == (80, 60)
+    assert agent.config.observation_points == 128 and agent.map_size == 60  # as trained
+    with pytest.raises(ValueError, match="category set"):
+        make_learned_agent(out / "checkpoint.pt", world_config=WorldConfig(category_set="mp3d21"))
+    with pytest.raises(TypeError, match="WorldConfig"):
+        make_learned_agent(out / "checkpoint.pt", world_config={"category_set": "gibson6"})

@@ -1,6 +1,6 @@
-# Small enough to train on a 2-core CPU: 2 worlds at 160x120, 1024 observation points, the
-# 240x240 local map max-pooled to 60x60.
-num_worlds: 2
+# Small enough to train on a 2-core CPU: one world per collector worker (two workers by
+# default) at 160x120, 1024 observation points, the 240x240 local map max-pooled to 60x60.
+num_worlds: 1
 map_size: 60
 seed: ${seed}
 goal_set: corners4        # set by the preset

@@ -21,11 +21,11 @@ with warnings.catch_warnings():
     from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from navfusion.agent import make_agent
+from navfusion.agent.goals import num_goals
+from navfusion.agent.identification import THRESHOLD_SETS
 from navfusion.rl.checkpoint import load_checkpoint
 from navfusion.rl.env import agent_config_for, decision_seed, policy_inputs
 from navfusion.rl.networks import ModelConfig, make_heads, make_policy
-from navfusion.agent.goals import num_goals
-from navfusion.agent.identification import THRESHOLD_SETS
 from navfusion.sim.categories import get_category_set
 from navfusion.sim.world import WorldConfig
 

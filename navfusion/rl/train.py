@@ -1,9 +1,9 @@
 """navfusion-train: PPO for the exploration and identification policies (paper Sec. 3.5).
 
-    navfusion-train                                    laptop default: 2 worlds, ~15 min on 2 cores
+    navfusion-train                                    laptop default: 2 workers x 1 world, 50k frames
     navfusion-train preset=release                     the public release's goals, rewards, PPO
     navfusion-train collector=process collector.num_collectors=16 env=full   a many-core machine
-    navfusion-train resume=outputs/<date>/<time>/checkpoint.pt              continue a killed run
+    navfusion-train resume=outputs/train/<date>_<time>/checkpoint.pt        continue a killed run
 
 The loop, as in TorchRL's sota PPO: the collector plays decision steps in `NavMacroEnv` →
 GAE per head (each head has its own reward and critic) → both heads' ClipPPOLoss summed on
@@ -122,7 +122,8 @@ def train(cfg) -> dict:
 
     # ---------------------------------------------------------------- the loop
     t_iter = time.perf_counter()
-    for data in collector:
+    batches = iter(collector) if frames < total else iter(())  # a resumed run may be done already
+    for data in batches:
         t_collected = time.perf_counter()
         nxt = data.get("next")
         new_frames = int(nxt.get("low_level_steps").sum())
@@ -168,7 +169,7 @@ def train(cfg) -> dict:
                **{f"reward_{h}": float(nxt.get((h, "reward")).mean()) for h in HEADS},
                **{k: v / max(steps, 1) for k, v in sums.items()}}
         every = int(cfg["eval"]["every"])
-        if every > 0 and iteration % every == 0:
+        if every > 0 and iteration % every == 0 and int(cfg["eval"]["episodes"]) > 0:
             eval_results = evaluate(heads, env_cfg, cfg["eval"], cfg["seed"], device)
             row.update(_eval_row(eval_results))
         _log(logger, metrics_csv, row, frames)
@@ -228,7 +229,8 @@ def make_collector(collector_cfg: dict, env_cfg: dict, policy):
     rc = collector_cfg.get("ray") or {}
     if not ray.is_initialized():
         init = {"address": rc["address"]} if rc.get("address") else {"num_cpus": rc.get("num_cpus")}
-        ray.init(include_dashboard=False, log_to_driver=False, **init)
+        ray.init(include_dashboard=False, log_to_driver=False,
+                 runtime_env={"env_vars": {"OPENBLAS_NUM_THREADS": "1"}}, **init)
     remote = {"num_cpus": float(rc.get("actor_cpus", 1)), "memory": int(float(rc.get("actor_memory_gb", 1.0)) * 2**30)}
     inner = {k: kwargs.pop(k) for k in ("auto_register_policy_transforms", "trust_policy")}
     kwargs["total_frames"] = 2**62  # RayCollector stops at once on -1 ("endless" elsewhere)
