@@ -120,17 +120,15 @@ def test_bad_configs_raise(tmp_path, overrides, error, match):
     assert not (tmp_path / report.SUMMARY_JSON).exists()
 
 
-def test_learned_agent_is_a_clear_hook(tmp_path):
+def test_learned_agent_rejects_a_corrupt_checkpoint(tmp_path):
     ckpt = tmp_path / "policy.pt"
-    ckpt.write_bytes(b"not yet")
+    ckpt.write_bytes(b"not a checkpoint")
     cfg = compose_eval(["agent=learned", f"checkpoint={ckpt}", f"out={tmp_path}", *SMALL])
-    try:
-        import navfusion.rl.policy  # noqa: F401  (issue 5 fills the hook)
-    except ImportError:
-        with pytest.raises(NotImplementedError, match="not available yet"):
-            build_agent(cfg["agent"], world_config(cfg), checkpoint=cfg["checkpoint"])
-    else:
-        pytest.skip("navfusion.rl.policy exists: the hook is filled (its tests live with it)")
+    with pytest.raises(ValueError):
+        build_agent(cfg["agent"], world_config(cfg), checkpoint=cfg["checkpoint"])
+    cfg = compose_eval(["agent=learned", f"out={tmp_path}", *SMALL])
+    with pytest.raises(ValueError, match="needs checkpoint"):
+        build_agent(cfg["agent"], world_config(cfg), checkpoint=None)
 
 
 def test_unknown_group_options_name_the_choices(tmp_path):

@@ -82,27 +82,24 @@ def build_agent(agent: Mapping, world: WorldConfig, seed: int = 0, checkpoint=No
     name = check_agent_name(agent.get("name"))
     config = agent_config(agent, world)
     if name == LEARNED:
-        return build_learned_agent(checkpoint, config, agent, seed)
+        return build_learned_agent(checkpoint, world, seed)
     return make_agent(name, config, seed=int(seed), threshold=float(agent.get("threshold", 0.85)),
                       goal_set=str(agent.get("goal_set", "corners4")),
                       threshold_set=str(agent.get("threshold_set", "paper")))
 
 
-def build_learned_agent(checkpoint, config: AgentConfig, agent: Mapping, seed: int = 0):
-    """The learned agent: `navfusion.rl.policy.load_agent(checkpoint, config, agent, seed)`,
-    which the trainer (issue 5) provides. Until it exists this raises NotImplementedError."""
+def build_learned_agent(checkpoint, world: WorldConfig, seed: int = 0):
+    """The trained policies of a `navfusion-train` checkpoint playing in `world`
+    (`navfusion.rl.learned.make_learned_agent`; the agent's observation sizes, goal and
+    threshold sets come from the checkpoint)."""
     if checkpoint is None or str(checkpoint) == "":
         raise ValueError("agent=learned needs checkpoint=PATH (a policy checkpoint written by the trainer)")
     path = Path(str(checkpoint))
     if not path.is_file():
         raise ValueError(f"checkpoint {str(path)!r} is not a file")
-    try:
-        from navfusion.rl.policy import load_agent
-    except ImportError as e:
-        raise NotImplementedError(
-            "agent=learned is not available yet: the learned policies (navfusion.rl.policy.load_agent, "
-            f"issue 5) are not part of this build ({e})") from None
-    return load_agent(path, config, agent, seed)
+    from navfusion.rl.learned import make_learned_agent
+
+    return make_learned_agent(path, seed=int(seed), world_config=world)
 
 
 def make_world(cfg: Mapping, episodes=None) -> ObjectNavWorld:
