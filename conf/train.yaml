@@ -23,7 +23,7 @@ resume: null              # a checkpoint.pt of a killed run with the same env/mo
 checkpoint:
   every: 5                # iterations between checkpoints (one is always written at the end)
 eval:
-  every: 10               # iterations between evaluations; 0 = only after training
+  every: 15               # iterations between evaluations; 0 = only after training
   episodes: 3             # val episodes per evaluation (one world, greedy policy); 0 = none
   split: val
   episodes_per_house: 1   # one episode per val house: every episode is a new house

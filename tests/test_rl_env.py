@@ -162,6 +162,8 @@ def test_bad_env_configs_raise():
         make_env(tiny_env_cfg(threshold_set="papers"))
     with pytest.raises(ValueError, match="num_worlds"):
         make_env(tiny_env_cfg(num_worlds=0))
+    with pytest.raises(ValueError, match="agent camera"):
+        make_env(tiny_env_cfg(agent={"width": 80}))
     with pytest.raises(ValueError, match="num_categories"):
         cfg = tiny_env_cfg()
         cfg["agent"] = {**cfg["agent"], "num_categories": 21}
@@ -176,6 +178,10 @@ def test_downsample_map_is_a_block_max():
                     for c in range(3)])
     np.testing.assert_array_equal(out, ref)
     assert downsample_map(window, 12) is window
+    with pytest.raises(ValueError, match="dividing"):
+        downsample_map(window, 5)
+    with pytest.raises(ValueError, match="window must be"):
+        downsample_map(window[0], 4)
 
 
 # ---------------------------------------------------------------------- networks

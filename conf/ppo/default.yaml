@@ -8,7 +8,7 @@ entropy_coeff:            # per head
   explore: 0.01
   identify: 0.01
 critic_coeff: 0.5
-loss_critic_type: l2
+loss_critic_type: smooth_l1  # the paper's point reward gives returns of ~100: keep value gradients bounded
 normalize_advantage: true
 max_grad_norm: 0.5
 gamma: 0.99               # per decision step

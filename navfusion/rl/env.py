@@ -102,7 +102,11 @@ class RewardConfig:
 def downsample_map(window: np.ndarray, size: int) -> np.ndarray:
     """(C, L, L) -> (C, size, size) by max-pooling over (L / size)^2 cells, so that an obstacle
     or an object of one cell stays visible. size must divide L."""
+    if window.ndim != 3 or window.shape[1] != window.shape[2]:
+        raise ValueError(f"window must be (C, L, L), got shape {window.shape}")
     c, L, _ = window.shape
+    if isinstance(size, bool) or not isinstance(size, (int, np.integer)) or size < 1 or L % size:
+        raise ValueError(f"size must be a positive int dividing L={L}, got {size!r}")
     if size == L:
         return window
     f = L // size
@@ -150,9 +154,11 @@ class NavMacroEnv(EnvBase):
         if agent_config.num_categories != M:
             raise ValueError(f"agent_config.num_categories={agent_config.num_categories} but the world's "
                              f"category set {world_config.category_set!r} has {M}")
-        if (agent_config.width, agent_config.height) != (world_config.width, world_config.height):
-            raise ValueError(f"agent camera {agent_config.width}x{agent_config.height} differs from the world's "
-                             f"{world_config.width}x{world_config.height}")
+        agent_camera = (agent_config.width, agent_config.height, agent_config.hfov_deg)
+        world_camera = (world_config.width, world_config.height, world_config.hfov_deg)
+        if agent_camera != world_camera:
+            raise ValueError(f"agent camera (width, height, hfov_deg) {agent_camera} differs from the world's "
+                             f"{world_camera}")
         if threshold_set not in THRESHOLD_SETS:
             raise ValueError(f"unknown threshold set {threshold_set!r}; expected one of {list(THRESHOLD_SETS)}")
         L = agent_config.local_size

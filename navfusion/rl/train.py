@@ -7,7 +7,7 @@
 
 The loop, as in TorchRL's sota PPO: the collector plays decision steps in `NavMacroEnv` →
 GAE per head (each head has its own reward and critic) → both heads' ClipPPOLoss summed on
-minibatches of the flattened batch, one Adam over both, gradient clipping, LR annealing →
+minibatches of the flattened batch, one Adam over both, gradient clipping per head, LR annealing →
 `collector.update_policy_weights_()`. Frames are low-level (simulator) steps, what the paper
 and the release count; a TorchRL "frame" here is a decision step.
 
@@ -155,7 +155,8 @@ def train(cfg) -> dict:
                     sums[f"entropy_{h}"] += float(terms["entropy"].detach())
                 optimizer.zero_grad()
                 loss.backward()
-                torch.nn.utils.clip_grad_norm_(heads.parameters(), ppo["max_grad_norm"])
+                for h in HEADS:  # per head: one head's large value gradients must not shrink the other's
+                    torch.nn.utils.clip_grad_norm_(heads[h].parameters(), ppo["max_grad_norm"])
                 optimizer.step()
                 steps += 1
         _sync_weights(heads, collect_heads, collector)
