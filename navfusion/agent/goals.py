@@ -151,25 +151,44 @@ class CornerRotation(Explorer):
 
 
 class FrontierExplorer(Explorer):
-    """FBE: the nearest frontier (explored, traversable cells next to unexplored ones), by
-    geodesic distance on the traversability map; a new one when reached or unreachable.
-    Frontier groups smaller than `min_cells` are ignored (sensor speckle)."""
+    """FBE: the nearest frontier (explored, traversable cells next to unexplored ones) at
+    least `min_distance_m` away, by geodesic distance on the traversability map; a new one
+    when reached or unreachable (at most every `min_steps_between` steps). Frontier groups
+    smaller than `min_cells` are ignored (sensor speckle)."""
 
     name = "fbe"
 
-    def __init__(self, min_cells: int = 8, search_m: float = 12.0):
+    def __init__(self, min_cells: int = 8, search_m: float = 12.0, min_steps_between: int = 10,
+                 min_distance_m: float = 1.5):
         self.min_cells, self.search_m = int(min_cells), float(search_m)
+        # Frontiers right next to the agent are the edge of its current view, which it sees
+        # past by turning: a goal there would be "reached" at once and the agent never walks.
+        self.min_distance_m = float(min_distance_m)
+        # A goal found unreachable right away would otherwise trigger a frontier search (an
+        # FMM over the known map) every step.
+        self.min_steps_between = int(min_steps_between)
+        self._last_choice = -10**9
+
+    def reset(self) -> None:
+        self._last_choice = -10**9
 
     def choose(self, agent) -> np.ndarray:
         import skfmm
         from scipy import ndimage
 
+        self._last_choice = agent.step
         m = agent.map
         full, trav = m.full, m.traversable()
         r_a, c_a = m.cell_index(agent.position_xy)
         half = int(self.search_m / m.config.cell_size_m)
         r0, r1 = max(0, r_a - half), min(m.shape[0], r_a + half + 1)
         c0, c1 = max(0, c_a - half), min(m.shape[1], c_a + half + 1)
+        bounds = m.known_bounds()
+        if bounds is not None:  # frontiers lie in the known part (plus a ring of unknown cells)
+            r0, r1 = max(r0, bounds[0] - 2), min(r1, bounds[1] + 2)
+            c0, c1 = max(c0, bounds[2] - 2), min(c1, bounds[3] + 2)
+            r0, r1 = min(r0, r_a), max(r1, r_a + 1)
+            c0, c1 = min(c0, c_a), max(c1, c_a + 1)
         explored = full[1, r0:r1, c0:c1] > 0
         free = trav[r0:r1, c0:c1] & (full[0, r0:r1, c0:c1] == 0)
         unknown = ~explored
@@ -192,6 +211,7 @@ class FrontierExplorer(Explorer):
             return self._fallback(agent)
         d = np.ma.filled(d, np.inf)
         d[~frontier] = np.inf
+        d[d < self.min_distance_m / m.config.cell_size_m] = np.inf
         if not np.isfinite(d).any():
             return self._fallback(agent)
         best = np.unravel_index(np.argmin(d), d.shape)
@@ -203,4 +223,6 @@ class FrontierExplorer(Explorer):
                                map_cells=agent.map.shape[0])
 
     def wants_new_goal(self, agent, out) -> bool:
+        if agent.step - self._last_choice < self.min_steps_between:
+            return False
         return out is not None and (out.reached or out.unreachable)
