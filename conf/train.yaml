@@ -1,6 +1,6 @@
 # navfusion-train: PPO for the exploration and identification policies (navfusion/rl/train.py).
-#   navfusion-train                                   the laptop default: 2 worker processes x 1 world, 50k frames,
-#                                                     ~8-15 min on 2 CPU cores
+#   navfusion-train                                   the laptop default: 2 worker processes x 1 world, 40k frames,
+#                                                     ~8-12 min on 2 CPU cores
 #   navfusion-train collector=direct env.num_worlds=2  everything in one process
 #   navfusion-train preset=release env=full collector=process collector.num_collectors=16
 #   navfusion-train resume=outputs/train/<date>_<time>/checkpoint.pt

@@ -5,5 +5,5 @@ backend: process
 num_collectors: 2
 sync: true                # wait for every worker: batches are on-policy
 decisions_per_batch: 64
-total_frames: 50000
+total_frames: 40000
 policy_device: cpu

@@ -4,7 +4,7 @@ backend: ray
 num_collectors: 2
 sync: true
 decisions_per_batch: 64
-total_frames: 50000
+total_frames: 40000
 policy_device: cpu
 ray:
   address: null           # null = start a local Ray instance

@@ -1,6 +1,6 @@
 """navfusion-train: PPO for the exploration and identification policies (paper Sec. 3.5).
 
-    navfusion-train                                    laptop default: 2 workers x 1 world, 50k frames
+    navfusion-train                                    laptop default: 2 workers x 1 world, 40k frames
     navfusion-train preset=release                     the public release's goals, rewards, PPO
     navfusion-train collector=process collector.num_collectors=16 env=full   a many-core machine
     navfusion-train resume=outputs/train/<date>_<time>/checkpoint.pt        continue a killed run
