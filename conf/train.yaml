@@ -18,6 +18,7 @@ defaults:
 
 seed: 0
 device: auto              # where the PPO updates run: auto = cuda when available, else cpu
+torch_threads: null       # torch threads of the training process (null = torch's default; 1 on a busy machine)
 output_dir: null          # null = hydra's run directory (outputs/<date>/<time>)
 resume: null              # a checkpoint.pt of a killed run with the same env/model/ppo/seed
 checkpoint:

@@ -91,14 +91,22 @@ class LearnedAgent:
 
 
 def make_learned_agent(checkpoint_path: str | os.PathLike, seed: int = 0, device: str | torch.device = "cpu",
-                       world_config: WorldConfig | None = None, deterministic: bool = True) -> LearnedAgent:
+                       world_config: WorldConfig | None = None, deterministic: bool = True,
+                       torch_threads: int | None = 1) -> LearnedAgent:
     """The agent of a `navfusion-train` checkpoint.
 
     world_config: the world it will play in; None = the training world of the checkpoint
     (`agent.world_config`). Its camera may differ from training (the agent follows it), its
-    category set may not (the networks' inputs depend on it). A corrupt checkpoint raises
-    ValueError (see `load_checkpoint`).
+    category set may not (the networks' inputs depend on it). torch_threads: sets
+    `torch.set_num_threads` for this process (None leaves it): one decision is a batch of one,
+    which one thread runs fastest, and with every core busy (one agent per core) two threads
+    made it ~50x slower on a 2-core machine. A corrupt checkpoint raises ValueError (see
+    `load_checkpoint`).
     """
+    if torch_threads is not None:
+        if isinstance(torch_threads, bool) or not isinstance(torch_threads, int) or torch_threads < 1:
+            raise ValueError(f"torch_threads must be a positive int or None, got {torch_threads!r}")
+        torch.set_num_threads(torch_threads)
     path = Path(checkpoint_path)
     state = load_checkpoint(path, map_location="cpu")
     cfg = state["config"]

@@ -62,6 +62,8 @@ def train(cfg) -> dict:
 
     # ---------------------------------------------------------------- setup
     device = _device(cfg["device"])
+    if cfg.get("torch_threads"):
+        torch.set_num_threads(int(cfg["torch_threads"]))
     out = Path(cfg["output_dir"] or _hydra_output_dir() or "outputs/train").resolve()
     out.mkdir(parents=True, exist_ok=True)
     env_cfg, ppo = dict(cfg["env"]), cfg["ppo"]
@@ -251,14 +253,18 @@ def make_worker_env(env_cfg: dict, worker: int, num_workers: int):
 
 
 def evaluate(heads, env_cfg: dict, eval_cfg: dict, seed: int, device) -> list[dict]:
-    """Greedy episodes on one world of the eval split (the same episodes every time)."""
+    """Greedy episodes on one world of the eval split (the same episodes every time). One
+    torch thread meanwhile: batch-of-one forward passes are fastest on one (and up to ~50x
+    slower on two when the other core is busy)."""
     world = {**env_cfg["world"], "split": eval_cfg["split"], "episodes_per_house": int(eval_cfg["episodes_per_house"])}
     env = make_env({**env_cfg, "world": world, "num_worlds": 1, "seed": int(seed)})
-    was_training = heads.training
+    was_training, threads = heads.training, torch.get_num_threads()
     heads.eval()
+    torch.set_num_threads(1)
     try:
         return run_episodes(env, make_policy(heads), int(eval_cfg["episodes"]), device=device)
     finally:
+        torch.set_num_threads(threads)
         heads.train(was_training)
         env.close()
 
