@@ -26,3 +26,24 @@ def conf_dir(required: str = "eval.yaml") -> Path:
             return c
     raise FileNotFoundError(f"no navfusion config directory with {required!r}; looked in "
                             f"{[str(c) for c in candidates]} (set NAVFUSION_CONF_DIR to the repository's conf/)")
+
+
+def run_hydra(task, config_name: str, argv: list[str] | None, prog: str) -> int:
+    """Run `task(cfg)` as a Hydra app on `conf/<config_name>.yaml` (the shared `main` of the
+    navfusion commands). argv: Hydra overrides and flags such as -m; None reads sys.argv."""
+    import sys
+
+    import hydra
+
+    entry = hydra.main(config_path=str(conf_dir(f"{config_name}.yaml")), config_name=config_name,
+                       version_base=None)(task)
+    if argv is None:
+        entry()
+        return 0
+    saved = sys.argv
+    sys.argv = [saved[0] if saved else prog, *argv]
+    try:
+        entry()
+    finally:
+        sys.argv = saved
+    return 0

@@ -23,7 +23,6 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 import math
 from pathlib import Path
-import sys
 import warnings
 
 import numpy as np
@@ -540,21 +539,9 @@ def _hydra_task(cfg) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     """The `navfusion-video` command (Hydra overrides in argv, or sys.argv)."""
-    import hydra
+    from navfusion._conf import run_hydra
 
-    from navfusion._conf import conf_dir
-
-    entry = hydra.main(config_path=str(conf_dir("video.yaml")), config_name="video", version_base=None)(_hydra_task)
-    if argv is None:
-        entry()
-        return 0
-    saved = sys.argv
-    sys.argv = [saved[0] if saved else "navfusion-video", *argv]
-    try:
-        entry()
-    finally:
-        sys.argv = saved
-    return 0
+    return run_hydra(_hydra_task, "video", argv, "navfusion-video")
 
 
 if __name__ == "__main__":

@@ -26,7 +26,6 @@ import multiprocessing as mp
 import os
 from pathlib import Path
 import queue as queue_module
-import sys
 import time
 
 from navfusion.evaluation import report
@@ -292,21 +291,9 @@ def _hydra_task(cfg) -> None:
 def main(argv: list[str] | None = None) -> int:
     """The `navfusion-eval` command. argv: Hydra overrides (and flags such as -m); None
     reads sys.argv. Configs come from `navfusion._conf.conf_dir()`."""
-    import hydra
+    from navfusion._conf import run_hydra
 
-    from navfusion._conf import conf_dir
-
-    entry = hydra.main(config_path=str(conf_dir("eval.yaml")), config_name="eval", version_base=None)(_hydra_task)
-    if argv is None:
-        entry()
-        return 0
-    saved = sys.argv
-    sys.argv = [saved[0] if saved else "navfusion-eval", *argv]
-    try:
-        entry()
-    finally:
-        sys.argv = saved
-    return 0
+    return run_hydra(_hydra_task, "eval", argv, "navfusion-eval")
 
 
 if __name__ == "__main__":

@@ -370,21 +370,9 @@ def _hydra_task(cfg) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     """The `navfusion-train` command. argv: Hydra overrides (None reads sys.argv)."""
-    import hydra
+    from navfusion._conf import run_hydra
 
-    from navfusion._conf import conf_dir
-
-    entry = hydra.main(config_path=str(conf_dir("train.yaml")), config_name="train", version_base=None)(_hydra_task)
-    if argv is None:
-        entry()
-        return 0
-    saved = sys.argv
-    sys.argv = [saved[0] if saved else "navfusion-train", *argv]
-    try:
-        entry()
-    finally:
-        sys.argv = saved
-    return 0
+    return run_hydra(_hydra_task, "train", argv, "navfusion-train")
 
 
 if __name__ == "__main__":
