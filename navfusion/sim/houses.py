@@ -458,10 +458,10 @@ def _structure(rng, cfg, rects, types, doors, H):
                 z0 = cfg.door_height if is_door else 0.0
                 if normal == "x":
                     lo, hi = (coord - t / 2, a0, z0), (coord + t / 2, b1, H)
-                    minus, plus, ends = "-x", "+x", ("-y", "+y")
+                    minus, plus = "-x", "+x"
                 else:
                     lo, hi = (a0, coord - t / 2, z0), (b1, coord + t / 2, H)
-                    minus, plus, ends = "-y", "+y", ("-x", "+x")
+                    minus, plus = "-y", "+y"
                 p = box(lo, hi, JAMB)
                 p.colors[BOX_SIDES[minus]] = paint[rm] if rm >= 0 else EXTERIOR
                 p.colors[BOX_SIDES[plus]] = paint[rp] if rp >= 0 else EXTERIOR
