@@ -149,9 +149,6 @@ class BlockGrid {
     }
   }
 
-  size_t num_bricks() const { return bricks_.size(); }
-  size_t num_chunks() const { return chunks_.size(); }
-
   size_t nbytes() const {
     return bricks_.nbytes() + chunks_.nbytes() + table_keys_.capacity() * sizeof(int64_t) +
            table_vals_.capacity() * sizeof(int32_t);

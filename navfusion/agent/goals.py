@@ -63,11 +63,12 @@ def goal_of_action(goal_set: str, action, origin, local_size: int, inset: float 
 class Explorer:
     """Chooses the exploration goal g_e. `choose(agent)` is called at every decision step and
     returns full-map goal cells; `wants_new_goal(agent, out)` may ask for an early decision
-    (after the planner's output `out`); `reset()` starts an episode."""
+    (after the planner's output `out`); `reset(seed)` starts an episode (`seed`: the episode's,
+    for explorers that draw at random)."""
 
     name = "explorer"
 
-    def reset(self) -> None:
+    def reset(self, seed: int | None = None) -> None:
         pass
 
     def choose(self, agent) -> np.ndarray:
@@ -127,7 +128,7 @@ class CornerRotation(Explorer):
         self.rotation = tuple(rotation)
         self.reset()
 
-    def reset(self) -> None:
+    def reset(self, seed: int | None = None) -> None:
         self.index = -1
         self.best = math.inf
         self.since_progress = 0
@@ -169,7 +170,7 @@ class FrontierExplorer(Explorer):
         self.min_steps_between = int(min_steps_between)
         self._last_choice = -10**9
 
-    def reset(self) -> None:
+    def reset(self, seed: int | None = None) -> None:
         self._last_choice = -10**9
 
     def choose(self, agent) -> np.ndarray:

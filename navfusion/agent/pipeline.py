@@ -108,10 +108,7 @@ class ObjectNavAgent:
         self.point_map.clear()
         self.map.reset()
         self.planner.reset()
-        if hasattr(self.explorer, "rng"):
-            self.explorer.reset(seed)
-        else:
-            self.explorer.reset()
+        self.explorer.reset(seed)
         self.identifier.reset()
         self.target_category = int(obs["target"])
         if not 0 <= self.target_category < self.config.num_categories:
