@@ -42,5 +42,14 @@ target_link_libraries(_fusion PRIVATE navfusion_core)
 target_compile_options(_fusion PRIVATE ${nf_opt})
 install(TARGETS _fusion LIBRARY DESTINATION navfusion)
 
+# The world's CPU rasteriser (navfusion.sim.render.RasterRenderer): its own small module.
+pybind11_add_module(_render MODULE csrc/raster.cpp csrc/render_bindings.cpp)
+target_include_directories(_render PRIVATE csrc)
+target_compile_options(_render PRIVATE ${nf_opt} -Wall -Wextra)
+if(NAVFUSION_NATIVE)
+  target_compile_options(_render PRIVATE -march=native)
+endif()
+install(TARGETS _render LIBRARY DESTINATION navfusion)
+
 # The Hydra configs (repository conf/) travel inside the wheel as navfusion/conf.
 install(DIRECTORY conf/ DESTINATION navfusion/conf)

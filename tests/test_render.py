@@ -299,3 +299,74 @@ def test_face_tables_validate_house_arrays(furnished):
     house.mesh = trimesh.Trimesh(house.mesh.vertices * np.nan, house.mesh.faces, process=False)
     with pytest.raises(ValueError, match="NaN"):
         FaceTables(house, CATEGORIES)
+
+
+def _embree_prim(embree: EmbreeRenderer, T: np.ndarray) -> np.ndarray:
+    origins = np.broadcast_to(T[:3, 3].astype(np.float32), embree._rays_cam.shape).copy()
+    return np.asarray(embree._scene.run(origins, embree.world_directions(T))).reshape(
+        embree.intrinsics.height, embree.intrinsics.width)
+
+
+def test_raster_agrees_with_embree(furnished):
+    intr = Intrinsics.from_hfov(160, 120, 79.0)
+    embree = make_renderer("embree", furnished, intr, CATEGORIES)
+    raster = make_renderer("raster", furnished, intr, CATEGORIES)
+    for x, y, heading, tilt in VIEWS:
+        T = camera_to_world(x, y, heading, 0.88, tilt)
+        a, b = embree.render(T), raster.render(T)
+        # The same triangle wherever the ray caster's answer is unambiguous: the only
+        # differences are pixel centres on an edge shared by coplanar triangles.
+        assert np.mean(_embree_prim(embree, T) == raster.visible_faces(T)) >= 0.99
+        assert np.mean(np.abs(a.depth - b.depth) < 1e-4) >= 0.9995, (x, y, heading)
+        assert np.mean(a.category == b.category) >= 0.9995
+        assert np.mean(a.instance == b.instance) >= 0.9995
+        assert np.mean(np.abs(a.cos_incidence - b.cos_incidence) < 1e-4) >= 0.999
+        assert np.mean(np.all(a.rgb == b.rgb, axis=-1)) >= 0.99
+        assert b.depth.dtype == np.float32 and b.category.dtype == np.int16
+        assert b.instance.dtype == np.int32 and b.rgb.dtype == np.uint8
+
+
+def test_raster_has_no_cracks_on_a_finely_tessellated_room():
+    """Four levels of subdivision put thousands of shared edges in view, some through pixel
+    centres; every pixel of a closed room must still hit a triangle, at the analytic depth."""
+    house = BoxHouse(subdivisions=4)
+    intr = Intrinsics.from_hfov(160, 120, 79.0)
+    raster = make_renderer("raster", house, intr, CATEGORIES, min_depth=1e-3, max_depth=50.0)
+    # Poses on round coordinates make pixel centres fall exactly on edges.
+    for x, y, heading, tilt in [(3.0, 2.5, 0.0, 0.0), (3.0, 2.5, math.pi / 2, 0.0), (1.0, 1.0, 0.7, 0.4),
+                                (5.9, 4.9, -2.4, 0.9), (3.0, 2.5, math.pi / 4, math.pi / 2 - 1e-3)]:
+        T = camera_to_world(x, y, heading, 1.3, tilt)
+        prim = raster.visible_faces(T)
+        assert np.all(prim >= 0), (x, y, heading, np.sum(prim < 0))
+        depth = raster.render(T).depth
+        np.testing.assert_allclose(depth, analytic_room_depth(intr, T), rtol=1e-4, atol=1e-4)
+    # An exact axis-aligned pose with the principal point on a pixel centre: the vertical and
+    # horizontal edges of the grid at x = 3 and z = 1.3 pass exactly through pixel centres,
+    # where both neighbours' edge functions are exactly 0 (edges must count as inside).
+    odd = Intrinsics.from_hfov(161, 121, 79.0)
+    raster = make_renderer("raster", house, odd, CATEGORIES, min_depth=1e-3, max_depth=50.0)
+    T = np.array([[1.0, 0, 0, 3.0], [0, 0, 1.0, 2.5], [0, -1.0, 0, 1.3], [0, 0, 0, 1]])
+    assert np.all(raster.visible_faces(T) >= 0)
+
+
+def test_raster_clips_triangles_behind_the_camera():
+    """A camera in a room sees the floor and walls, whose triangles reach behind it: clipping
+    at the near plane must keep what is in front (checked against the ray caster)."""
+    house = BoxHouse()  # 12 big triangles: every one in view crosses the camera plane
+    intr = Intrinsics.from_hfov(80, 60, 79.0)
+    embree = make_renderer("embree", house, intr, CATEGORIES, max_depth=50.0)
+    raster = make_renderer("raster", house, intr, CATEGORIES, max_depth=50.0)
+    for x, y, heading, tilt in [(0.05, 0.05, 0.3, 0.1), (3.0, 2.5, 2.0, 1.2), (5.99, 2.0, math.pi, -0.3)]:
+        T = camera_to_world(x, y, heading, 0.88, tilt)
+        a, b = embree.render(T), raster.render(T)
+        assert np.mean(np.abs(a.depth - b.depth) < 1e-4) >= 0.999
+
+
+def test_raster_rejects_bad_poses(furnished):
+    raster = make_renderer("raster", furnished, Intrinsics.from_hfov(40, 30, 79.0), CATEGORIES)
+    with pytest.raises(ValueError, match="shape"):
+        raster.render(np.eye(3))
+    bad = np.eye(4)
+    bad[0, 3] = np.nan
+    with pytest.raises(ValueError, match="NaN"):
+        raster.render(bad)

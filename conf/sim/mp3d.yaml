@@ -7,7 +7,7 @@ hfov_deg: 79.0
 camera_height: 0.88      # metres
 min_depth: 0.5           # depth sensor range, metres
 max_depth: 5.0
-renderer: embree         # embree | pybullet
+renderer: raster         # raster (C++, fast) | embree (ray casting) | pybullet
 predictor: noisy         # noisy (a segmenter's errors, docs/predictor.md) | oracle (ground truth)
 predictor_kwargs: {}
 sliding: true            # slide along walls on collision (Habitat)

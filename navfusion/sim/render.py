@@ -4,7 +4,10 @@ Two back ends share one per-face description of the house (`FaceTables`) so that
 on depth and semantics and differ only in how they find the visible triangle:
 
 - `EmbreeRenderer` casts one ray per pixel with Embree (through embreex) and looks every other
-  quantity up by the id of the triangle each ray hit. This is the fast CPU path.
+  quantity up by the id of the triangle each ray hit; the reference for the other two.
+- `RasterRenderer` rasterises the triangles in C++ (`csrc/raster.cpp`) and shades every pixel
+  there too: the same answer as the ray caster (which triangle the ray through each pixel
+  centre hits first) at ~10x its speed. The default of the world.
 - `PybulletRenderer` (in `render_pybullet.py`) rasterises the same triangles with pybullet's
   TinyRenderer, or its EGL plugin when asked; it serves as an independent check and a peer.
 
@@ -250,18 +253,50 @@ class EmbreeRenderer(FaceIdRenderer):
         return self.assemble(prim, directions, origin)
 
 
+class RasterRenderer(FaceIdRenderer):
+    """C++ rasteriser (`navfusion._render`): per pixel centre the nearest triangle, from the
+    exact triangle planes, with crack-free shared edges and near-plane clipping; depth, colour,
+    incidence and semantics are computed in the same pass with `assemble`'s arithmetic."""
+
+    def __init__(self, house, intrinsics: Intrinsics, category_set: CategorySet,
+                 min_depth: float = 0.5, max_depth: float = 5.0):
+        from navfusion import _render
+
+        super().__init__(house, intrinsics, category_set, min_depth, max_depth)
+        t = self.tables
+        self._raster = _render.Rasterizer(t.vertices, t.faces, t.normals, t.plane_offset, t.category,
+                                          t.instance, t.palette, _CHECKER_CELLS_PER_M, _CHECKER_SHIFT)
+        i = intrinsics
+        self._camera = (i.width, i.height, i.fx, i.fy, i.cx, i.cy)
+
+    def render(self, camera_to_world: np.ndarray) -> Frame:
+        """Render the view of a camera with pose `camera_to_world` ((4, 4), camera-to-world)."""
+        T = np.ascontiguousarray(check_pose(camera_to_world))
+        _, depth, cos_incidence, rgb, category, instance = self._raster.render(
+            T, *self._camera, self.min_depth, self.max_depth)
+        return Frame(rgb=rgb, depth=depth, category=category, instance=instance, cos_incidence=cos_incidence)
+
+    def visible_faces(self, camera_to_world: np.ndarray) -> np.ndarray:
+        """(H, W) int32 id of the triangle seen at each pixel centre, -1 where none."""
+        T = np.ascontiguousarray(check_pose(camera_to_world))
+        return self._raster.visible_faces(T, *self._camera)
+
+
 def make_renderer(name: str, house, intrinsics: Intrinsics, category_set: CategorySet, **kwargs):
-    """Renderer called `name`: "embree" (EmbreeRenderer) or "pybullet" (PybulletRenderer).
+    """Renderer called `name`: "raster" (RasterRenderer), "embree" (EmbreeRenderer) or
+    "pybullet" (PybulletRenderer).
 
     kwargs go to the constructor (min_depth, max_depth, and use_egl for pybullet).
     """
+    if name == "raster":
+        return RasterRenderer(house, intrinsics, category_set, **kwargs)
     if name == "embree":
         return EmbreeRenderer(house, intrinsics, category_set, **kwargs)
     if name == "pybullet":
         from navfusion.sim.render_pybullet import PybulletRenderer
 
         return PybulletRenderer(house, intrinsics, category_set, **kwargs)
-    raise ValueError(f"unknown renderer {name!r}; expected 'embree' or 'pybullet'")
+    raise ValueError(f"unknown renderer {name!r}; expected 'raster', 'embree' or 'pybullet'")
 
 
 def __getattr__(name):

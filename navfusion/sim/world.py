@@ -29,7 +29,7 @@ from navfusion.sim.categories import get_category_set
 from navfusion.sim.motion import AGENT_RADIUS_M, ACTUATION_NOISE, Action, AgentMotion, check_action, relative_pose
 from navfusion.sim.noise import OdometryPose, make_depth_noise
 
-RENDERERS = ("embree", "pybullet")
+RENDERERS = ("raster", "embree", "pybullet")
 PREDICTORS = ("oracle", "noisy")
 DEPTH_NOISES = ("none", "gaussian", "redwood")
 SUCCESS_MODES = ("paper", "habitat")
@@ -42,7 +42,8 @@ class WorldConfig:
 
     split: house split ("train", "val", "test"). category_set: "mp3d21" or "gibson6".
     width, height: camera pixels; hfov_deg: horizontal field of view; camera_height: metres.
-    min_depth, max_depth: depth sensor range, metres. renderer: "embree" or "pybullet".
+    min_depth, max_depth: depth sensor range, metres. renderer: "raster" (C++ rasteriser, the
+    default), "embree" (ray casting, the reference) or "pybullet".
     predictor: "oracle" or "noisy" (predictor_kwargs go to its constructor).
     depth_noise: "none", "gaussian" (Habitat intensity 0.2 × level on the sensor range) or
     "redwood" (noise multiplier = level); depth_noise_level: that level.
@@ -62,7 +63,7 @@ class WorldConfig:
     camera_height: float = 0.88
     min_depth: float = 0.5
     max_depth: float = 5.0
-    renderer: str = "embree"
+    renderer: str = "raster"
     predictor: str = "oracle"
     predictor_kwargs: dict = field(default_factory=dict)
     depth_noise: str = "none"

@@ -1,0 +1,90 @@
+// Python bindings of the triangle rasteriser (module navfusion._render, private; use
+// navfusion.sim.render.RasterRenderer). Shapes and dtypes are checked in render.py.
+#include <pybind11/numpy.h>
+#include <pybind11/pybind11.h>
+
+#include "raster.hpp"
+
+namespace py = pybind11;
+using navfusion::FaceShading;
+using navfusion::PinholeCamera;
+using navfusion::TriangleRasterizer;
+
+namespace {
+
+template <class T>
+using Array = py::array_t<T, py::array::c_style | py::array::forcecast>;
+
+template <class T>
+std::vector<T> to_vector(const Array<T>& a) {
+  return std::vector<T>(a.data(), a.data() + a.size());
+}
+
+// The rasteriser and the shading tables of one house.
+struct Renderer {
+  TriangleRasterizer raster;
+  FaceShading shading;
+};
+
+}  // namespace
+
+PYBIND11_MODULE(_render, m) {
+  m.doc() = "navfusion CPU triangle rasteriser (private; use navfusion.sim.render.RasterRenderer)";
+
+  py::class_<Renderer>(m, "Rasterizer")
+      .def(py::init([](const Array<float>& vertices, const Array<int32_t>& faces,
+                       const Array<double>& normals, const Array<double>& plane_offset,
+                       const Array<int16_t>& category, const Array<int32_t>& instance,
+                       const Array<uint8_t>& palette, float cells, float shift) {
+             const int64_t F = faces.shape(0);
+             if (vertices.ndim() != 2 || vertices.shape(1) != 3 || faces.ndim() != 2 || faces.shape(1) != 3)
+               throw std::invalid_argument("vertices and faces must have shape (V, 3) and (F, 3)");
+             if (normals.size() != 3 * (F + 1) || plane_offset.size() != F + 1 ||
+                 category.size() != F + 1 || instance.size() != F + 1 || palette.size() != 6 * (F + 1))
+               throw std::invalid_argument("face tables must have F + 1 rows");
+             FaceShading s{to_vector(normals), to_vector(plane_offset), to_vector(category),
+                           to_vector(instance), to_vector(palette), cells, shift};
+             return new Renderer{TriangleRasterizer(vertices.data(), vertices.shape(0), faces.data(), F),
+                                 std::move(s)};
+           }),
+           py::arg("vertices"), py::arg("faces"), py::arg("normals"), py::arg("plane_offset"),
+           py::arg("category"), py::arg("instance"), py::arg("palette"), py::arg("checker_cells_per_m"),
+           py::arg("checker_shift"))
+      .def_property_readonly("num_faces", [](const Renderer& r) { return r.raster.num_faces(); })
+      .def("render",
+           [](Renderer& r, const Array<double>& pose, int width, int height, double fx, double fy,
+              double cx, double cy, float min_depth, float max_depth) {
+             if (pose.size() != 16) throw std::invalid_argument("pose must be (4, 4)");
+             const PinholeCamera cam{width, height, fx, fy, cx, cy};
+             const py::ssize_t H = height, W = width;
+             py::array_t<int32_t> prim({H, W});
+             py::array_t<float> depth({H, W}), cosine({H, W});
+             py::array_t<uint8_t> rgb({H, W, py::ssize_t(3)});
+             py::array_t<int16_t> category({H, W});
+             py::array_t<int32_t> instance({H, W});
+             navfusion::FrameBuffers out{prim.mutable_data(), depth.mutable_data(), cosine.mutable_data(),
+                                         rgb.mutable_data(), category.mutable_data(), instance.mutable_data()};
+             {
+               py::gil_scoped_release release;
+               r.raster.render(pose.data(), cam, r.shading, min_depth, max_depth, out);
+             }
+             return py::make_tuple(prim, depth, cosine, rgb, category, instance);
+           },
+           py::arg("pose"), py::arg("width"), py::arg("height"), py::arg("fx"), py::arg("fy"),
+           py::arg("cx"), py::arg("cy"), py::arg("min_depth"), py::arg("max_depth"),
+           "Render one frame: (prim, depth, cos_incidence, rgb, category, instance) arrays.")
+      .def("visible_faces",
+           [](Renderer& r, const Array<double>& pose, int width, int height, double fx, double fy,
+              double cx, double cy) {
+             if (pose.size() != 16) throw std::invalid_argument("pose must be (4, 4)");
+             py::array_t<int32_t> prim({py::ssize_t(height), py::ssize_t(width)});
+             int32_t* out = prim.mutable_data();
+             {
+               py::gil_scoped_release release;
+               r.raster.visible_faces(pose.data(), PinholeCamera{width, height, fx, fy, cx, cy}, out);
+             }
+             return prim;
+           },
+           py::arg("pose"), py::arg("width"), py::arg("height"), py::arg("fx"), py::arg("fy"),
+           py::arg("cx"), py::arg("cy"), "(H, W) int32 id of the visible triangle per pixel, -1 for none.");
+}
