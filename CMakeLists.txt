@@ -51,5 +51,11 @@ if(NAVFUSION_NATIVE)
 endif()
 install(TARGETS _render LIBRARY DESTINATION navfusion)
 
+# Grid Fast Marching for the agent's planner (navfusion.fmm).
+pybind11_add_module(_fmm MODULE csrc/fmm.cpp csrc/fmm_bindings.cpp)
+target_include_directories(_fmm PRIVATE csrc)
+target_compile_options(_fmm PRIVATE ${nf_opt} -Wall -Wextra)
+install(TARGETS _fmm LIBRARY DESTINATION navfusion)
+
 # The Hydra configs (repository conf/) travel inside the wheel as navfusion/conf.
 install(DIRECTORY conf/ DESTINATION navfusion/conf)

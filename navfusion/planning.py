@@ -1,8 +1,8 @@
 """The local planner: Fast Marching on the 2D traversability map, deterministic path following.
 
 Each step `FMMPlanner.act` turns a goal (a set of map cells) into one discrete action. The
-distance field to the goal comes from scikit-fmm on a crop of the map around the agent and the
-goal; the agent follows its steepest descent: it looks one step (0.25 m) ahead along the path,
+distance field to the goal comes from Fast Marching (`navfusion.fmm`: a C++ solver by default,
+scikit-fmm on request) on a crop of the map around the agent and the goal; the agent follows its steepest descent: it looks one step (0.25 m) ahead along the path,
 turns towards that point when the heading error exceeds half a turn, and moves forward
 otherwise. Cells and headings use `navfusion.mapping`'s frame: cell (row, col) = (y, x), cell
 centres at integers, heading CCW from the +col axis towards the +row axis.
@@ -42,6 +42,8 @@ import math
 import time
 
 import numpy as np
+
+from navfusion import fmm
 
 STOP, MOVE_FORWARD, TURN_LEFT, TURN_RIGHT = 0, 1, 2, 3
 ACTION_NAMES = ("STOP", "MOVE_FORWARD", "TURN_LEFT", "TURN_RIGHT")
@@ -115,6 +117,7 @@ class FMMPlanner:
     reached, standing at the reachable cell nearest to it counts as reached if that is within
     this distance (Euclidean) of a goal cell: an object seen only on its far or top side, deep
     in an obstacle blob, is still reached within the 1 m success radius.
+    fmm_backend: "native" (the C++ solver of `navfusion.fmm`) or "skfmm" (scikit-fmm).
     """
 
     def __init__(self, step_size_m: float = 0.25, turn_angle_deg: float = 30.0,
@@ -122,7 +125,8 @@ class FMMPlanner:
                  replan_every: int | None = None,
                  collision_threshold_m: float | None = None,
                  collision_memory_steps: int | None = None, untrap_after: int = 3,
-                 agent_radius_m: float = 0.18, unreachable_tolerance_m: float = 0.9):
+                 agent_radius_m: float = 0.18, unreachable_tolerance_m: float = 0.9,
+                 fmm_backend: str = "native"):
         for name, value in (("step_size_m", step_size_m), ("turn_angle_deg", turn_angle_deg),
                             ("cell_size_m", cell_size_m)):
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
@@ -142,6 +146,8 @@ class FMMPlanner:
             raise ValueError(f"agent_radius_m must be a finite number >= 0, got {agent_radius_m!r}")
         if isinstance(untrap_after, bool) or int(untrap_after) != untrap_after or untrap_after < 1:
             raise ValueError(f"untrap_after must be a positive integer, got {untrap_after!r}")
+        if fmm_backend not in fmm.BACKENDS:
+            raise ValueError(f"fmm_backend must be one of {fmm.BACKENDS}, got {fmm_backend!r}")
         if collision_threshold_m is None:
             collision_threshold_m = 0.5 * step_size_m
         if not (math.isfinite(collision_threshold_m) and 0 <= collision_threshold_m <= step_size_m):
@@ -158,6 +164,7 @@ class FMMPlanner:
         self.collision_memory_steps = collision_memory_steps
         self.untrap_after = int(untrap_after)
         self.agent_radius_m = float(agent_radius_m)
+        self.fmm_backend = fmm_backend
         self._step_cells = self.step_size_m / self.cell_size_m
         self._tol_cells = self.goal_tolerance_m / self.cell_size_m
         # Counters over the planner's life (not cleared by reset), for benchmarks and logs.
@@ -443,37 +450,37 @@ class FMMPlanner:
         g = goals - (r0, c0)
         g = g[(g[:, 0] >= 0) & (g[:, 0] < h) & (g[:, 1] >= 0) & (g[:, 1] < w)]
         zone = _near(g, (h, w), self._tol_cells)
-        dist = None if known_unreachable else self._fmm(domain, domain & zone, band)
+        dist = None if known_unreachable else self._fmm(domain, domain & zone, band, stop_at=a)
         fallback = dist is None or not math.isfinite(dist[a])
         if fallback and band is None:
             target = _nearest_reachable(domain, a, g)
             approach = np.zeros_like(domain)
             approach[target] = True
-            dist = self._fmm(domain, approach)
+            dist = self._fmm(domain, approach, stop_at=a)
         return _Plan(r0, c0, dist, {}, domain, trav_crop, goals.copy(), zone, fallback,
                      self._step, self._marks_version, self._marks_removed)
 
     def _fmm(self, domain: np.ndarray, approach: np.ndarray,
-             band: float | None = None) -> np.ndarray:
+             band: float | None = None, stop_at=None) -> np.ndarray:
         """(h, w) float64 geodesic distance in cells from `approach` through `domain`; inf
         where it cannot be reached (and everywhere when `approach` is empty), or lies farther
-        than `band` cells when that is given."""
-        import skfmm
-
+        than `band` cells when that is given. With `stop_at` (the agent's crop cell) the
+        native solver stops a step and a few cells beyond the agent's distance: following
+        the field only ever reads cells nearer to the goal than the agent, and their
+        neighbours (`_downhill`, `_forward_progress`); a cell left out reads as unreachable,
+        which makes the agent replan if it ever stands there."""
         if not approach.any():
             return np.full(domain.shape, np.inf)
         if approach[domain].all():  # nothing to march over
             return np.where(approach, 0.0, np.inf)
         t = time.perf_counter()
-        phi = np.ma.MaskedArray(np.where(approach, 0.0, 1.0), mask=~domain)
-        try:
-            dist = skfmm.distance(phi, dx=1.0, narrow=0.0 if band is None else float(band))
-        except ValueError:  # skfmm: "no zero contour" and friends
-            dist = np.ma.masked_all(domain.shape)
+        if self.fmm_backend == "native":
+            out = fmm.distance(domain, approach & domain, band, stop_at=stop_at,
+                               stop_margin=self._step_cells + 4.0)
+        else:
+            out = fmm.distance(domain, approach & domain, band, backend=self.fmm_backend)
         self.stats["fmm_solves"] += 1
         self.stats["fmm_seconds"] += time.perf_counter() - t
-        out = np.ma.filled(dist.astype(np.float64), np.inf)
-        out[~domain] = np.inf
         out[approach] = 0.0
         return out
 

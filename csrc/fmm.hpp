@@ -1,0 +1,19 @@
+// Fast Marching on a 2D grid (no Python in here): the geodesic distance, in cells, from a set
+// of source cells through the passable cells, solving |grad T| = 1 with upwind differences
+// (Sethian 1996; second order where the upwind cells allow it, as scikit-fmm's default).
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+namespace navfusion {
+
+// domain, sources: h*w row-major (nonzero = passable / source; sources outside the domain are
+// ignored). out: h*w, the distance in cells; +inf where unreachable, outside the domain, or
+// farther than `band` (band <= 0: no limit). order: 1 or 2. stop_cell >= 0: once that cell is
+// reached, march only `stop_margin` cells farther (a planner needs the field up to the agent).
+// Returns the number of cells frozen.
+int64_t fmm_distance(const uint8_t* domain, const uint8_t* sources, int h, int w, double band,
+                     int order, double* out, int64_t stop_cell = -1, double stop_margin = 0.0);
+
+}  // namespace navfusion

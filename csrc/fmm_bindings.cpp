@@ -1,0 +1,34 @@
+// Python bindings of the grid Fast Marching solver (module navfusion._fmm, private; use
+// navfusion.fmm.distance).
+#include <pybind11/numpy.h>
+#include <pybind11/pybind11.h>
+
+#include "fmm.hpp"
+
+namespace py = pybind11;
+
+PYBIND11_MODULE(_fmm, m) {
+  m.doc() = "navfusion grid Fast Marching (private; use navfusion.fmm.distance)";
+  m.def(
+      "distance",
+      [](const py::array_t<uint8_t, py::array::c_style>& domain,
+         const py::array_t<uint8_t, py::array::c_style>& sources, double band, int order,
+         int64_t stop_cell, double stop_margin) {
+        if (domain.ndim() != 2 || sources.ndim() != 2 || domain.shape(0) != sources.shape(0) ||
+            domain.shape(1) != sources.shape(1))
+          throw std::invalid_argument("domain and sources must be 2D arrays of one shape");
+        const int h = static_cast<int>(domain.shape(0)), w = static_cast<int>(domain.shape(1));
+        py::array_t<double> out({py::ssize_t(h), py::ssize_t(w)});
+        double* o = out.mutable_data();
+        int64_t frozen;
+        {
+          py::gil_scoped_release release;
+          frozen = navfusion::fmm_distance(domain.data(), sources.data(), h, w, band, order, o,
+                                           stop_cell, stop_margin);
+        }
+        return py::make_tuple(out, frozen);
+      },
+      py::arg("domain"), py::arg("sources"), py::arg("band") = 0.0, py::arg("order") = 2,
+      py::arg("stop_cell") = -1, py::arg("stop_margin") = 0.0,
+      "(distance (h, w) float64 in cells, inf where unreachable; number of frozen cells)");
+}
