@@ -13,37 +13,32 @@ namespace {
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
 
+// The grid padded by two blocked cells on every side, so that neighbour reads need no bounds
+// checks. frozen[i] is the final value of a frozen cell and +inf for every other cell, so an
+// upwind neighbour is simply the smaller of two reads and an unfrozen one never wins.
 struct Marcher {
-  const uint8_t* domain;
-  int h, w, order;
-  double* T;
-  std::vector<uint8_t> frozen;
+  int order;
+  int64_t stride;              // padded row length
+  std::vector<uint8_t> open;   // passable and not yet frozen
+  std::vector<double> frozen;  // final values (+inf where not frozen)
+  std::vector<double> tentative;
 
-  bool passable(int r, int c) const { return r >= 0 && r < h && c >= 0 && c < w && domain[r * w + c]; }
-  bool is_frozen(int r, int c) const { return r >= 0 && r < h && c >= 0 && c < w && frozen[r * w + c]; }
-
-  // Tentative value of (r, c) from its frozen neighbours: sum_k a_k (T - t_k)^2 = 1 over the
-  // axes with a frozen upwind neighbour, second order (a = 9/4, t = (4 t1 - t2) / 3) where the
-  // next cell along the same direction is frozen and not larger.
-  double update(int r, int c) const {
+  // Tentative value of padded cell i from its frozen neighbours: sum_k a_k (T - t_k)^2 = 1 over
+  // the axes with a frozen upwind neighbour, second order (a = 9/4, t = (4 t1 - t2) / 3) where
+  // the next cell along the same direction is frozen and not larger.
+  double update(int64_t i) const {
     double a = 0, b = 0, cc = -1;  // quadratic a T^2 + b T + cc = 0
     double first_a = 0, first_b = 0, first_c = -1;
-    for (int axis = 0; axis < 2; ++axis) {
-      double best = kInf, best2 = kInf;
-      for (int s = -1; s <= 1; s += 2) {
-        const int r1 = r + (axis == 0 ? s : 0), c1 = c + (axis == 1 ? s : 0);
-        if (!is_frozen(r1, c1)) continue;
-        const double t1 = T[r1 * w + c1];
-        if (t1 < best) {
-          best = t1;
-          best2 = kInf;
-          const int r2 = r1 + (axis == 0 ? s : 0), c2 = c1 + (axis == 1 ? s : 0);
-          if (order >= 2 && is_frozen(r2, c2) && T[r2 * w + c2] <= t1) best2 = T[r2 * w + c2];
-        }
-      }
+    double lowest = kInf;
+    for (const int64_t step : {stride, int64_t(1)}) {
+      const double lo = frozen[i - step], hi = frozen[i + step];
+      const bool left = lo <= hi;  // ties: the lower index, as a scan from -1 to +1 would
+      const double best = left ? lo : hi;
       if (best == kInf) continue;
+      const double best2 = left ? frozen[i - 2 * step] : frozen[i + 2 * step];
+      lowest = std::min(lowest, best);
       first_a += 1, first_b -= 2 * best, first_c += best * best;
-      if (best2 < kInf) {
+      if (order >= 2 && best2 <= best) {
         const double t = (4 * best - best2) / 3, k = 9.0 / 4.0;
         a += k, b -= 2 * k * t, cc += k * t * t;
       } else {
@@ -55,10 +50,7 @@ struct Marcher {
     // Second order failed: first order, and if that fails too, the smallest upwind value + 1.
     disc = first_b * first_b - 4 * first_a * first_c;
     if (first_a > 0 && disc >= 0) return (-first_b + std::sqrt(disc)) / (2 * first_a);
-    double m = kInf;
-    for (auto [dr, dc] : {std::pair{-1, 0}, {1, 0}, {0, -1}, {0, 1}})
-      if (is_frozen(r + dr, c + dc)) m = std::min(m, T[(r + dr) * w + c + dc]);
-    return m + 1;
+    return lowest + 1;
   }
 };
 
@@ -109,10 +101,13 @@ int64_t fmm_distance(const uint8_t* domain, const uint8_t* sources, int h, int w
                      int order, double* out, int64_t stop_cell, double stop_margin) {
   if (h <= 0 || w <= 0) throw std::invalid_argument("grid must be non-empty");
   if (order != 1 && order != 2) throw std::invalid_argument("order must be 1 or 2");
-  if (int64_t(h) * w > INT32_MAX) throw std::invalid_argument("grid too large");
+  if (int64_t(h + 4) * (w + 4) > INT32_MAX) throw std::invalid_argument("grid too large");
   const int64_t n = int64_t(h) * w;
   double limit = band > 0 ? band : kInf;
-  Marcher m{domain, h, w, order, out, std::vector<uint8_t>(n, 0)};
+  const int64_t W = w + 4;
+  Marcher m{order, W, std::vector<uint8_t>((h + 4) * W, 0), std::vector<double>((h + 4) * W, kInf),
+            std::vector<double>((h + 4) * W, kInf)};
+  auto padded = [W](int64_t i, int w) { return (i / w + 2) * W + i % w + 2; };
   // The narrow band as a radix heap keyed by the float32 bits of the tentative value
   // (non-negative floats order like their bit patterns). Fast Marching is monotone — a value
   // computed from a frozen cell is never below it — which is all a radix heap needs; keys are
@@ -120,30 +115,30 @@ int64_t fmm_distance(const uint8_t* domain, const uint8_t* sources, int h, int w
   // smaller value; the stale entry is skipped when popped.
   RadixHeap heap;
   for (int64_t i = 0; i < n; ++i) {
-    out[i] = kInf;
-    if (domain[i] && sources[i]) out[i] = 0.0, heap.push(0.0f, static_cast<int32_t>(i));
+    if (!domain[i]) continue;
+    const int64_t p = padded(i, w);
+    m.open[p] = 1;
+    if (sources[i]) m.tentative[p] = 0.0, heap.push(0.0f, static_cast<int32_t>(p));
   }
+  const int64_t stop = stop_cell >= 0 && stop_cell < n ? padded(stop_cell, w) : -1;
   int64_t count = 0;
   while (!heap.empty()) {
     const int64_t i = heap.pop();
-    if (m.frozen[i]) continue;  // stale entry of a cell frozen earlier
-    const double t = out[i];
+    if (!m.open[i]) continue;  // stale entry of a cell frozen earlier
+    const double t = m.tentative[i];
     if (t > limit) break;
-    m.frozen[i] = 1;
+    m.open[i] = 0;
+    m.frozen[i] = t;
     ++count;
-    if (i == stop_cell) limit = std::min(limit, t + stop_margin);
-    const int r = static_cast<int>(i / w), c = static_cast<int>(i % w);
-    for (auto [dr, dc] : {std::pair{-1, 0}, {1, 0}, {0, -1}, {0, 1}}) {
-      const int rr = r + dr, cc = c + dc;
-      if (!m.passable(rr, cc) || m.frozen[int64_t(rr) * w + cc]) continue;
-      const double v = m.update(rr, cc);
-      double& cur = out[int64_t(rr) * w + cc];
-      if (v < cur) cur = v, heap.push(static_cast<float>(v), static_cast<int32_t>(int64_t(rr) * w + cc));
+    if (i == stop) limit = std::min(limit, t + stop_margin);
+    for (const int64_t j : {i - W, i + W, i - 1, i + 1}) {
+      if (!m.open[j]) continue;
+      const double v = m.update(j);
+      if (v < m.tentative[j]) m.tentative[j] = v, heap.push(static_cast<float>(v), static_cast<int32_t>(j));
     }
   }
-  // Cells tentatively valued but never frozen lie beyond the band.
-  for (int64_t i = 0; i < n; ++i)
-    if (!m.frozen[i]) out[i] = kInf;
+  for (int r = 0; r < h; ++r)
+    std::memcpy(out + int64_t(r) * w, &m.frozen[(r + 2) * W + 2], sizeof(double) * w);
   return count;
 }
 
