@@ -3,6 +3,7 @@
     OPENBLAS_NUM_THREADS=1 pytest benchmarks/bench_collect.py --benchmark-only -s
     OPENBLAS_NUM_THREADS=1 python benchmarks/bench_collect.py                 # one core: collector vs peer
     OPENBLAS_NUM_THREADS=1 python benchmarks/bench_collect.py --scaling 1,2,4,8,16   # many cores
+    ... --scaling 15 --points 4096 --map-size 240 --worlds 2 --policy-device cuda   # paper sizes, GPU policy
 
 collect   low-level steps/s of `Collector(backend="direct")` over `NavMacroEnv` (one world,
           one thread, the untrained networks choosing both actions every 25 steps) next to
@@ -68,7 +69,7 @@ def peer_steps_per_s(env_cfg: dict, frames: int) -> dict:
 
 
 def collector_steps_per_s(env_cfg: dict, frames: int, backend: str = "direct", num_collectors: int = 1,
-                          decisions_per_batch: int | None = None) -> dict:
+                          decisions_per_batch: int | None = None, policy_device: str = "cpu") -> dict:
     """Low-level steps/s of a TorchRL Collector; the first batch (house generation, worker
     start-up) is not timed."""
     env = make_env(env_cfg)
@@ -76,7 +77,7 @@ def collector_steps_per_s(env_cfg: dict, frames: int, backend: str = "direct", n
     env.close()
     per_batch = decisions_per_batch or 8 * num_collectors * env_cfg["num_worlds"]
     collector = make_collector({"backend": backend, "num_collectors": num_collectors, "sync": True,
-                                "decisions_per_batch": per_batch, "policy_device": "cpu"},
+                                "decisions_per_batch": per_batch, "policy_device": policy_device},
                                env_cfg, make_policy(heads))
     steps, t0 = 0, None
     try:
@@ -102,11 +103,13 @@ def compare(frames: int = 1500, points: int = 1024, map_size: int = 60) -> dict:
             "slowdown": peer["steps_per_s"] / coll["steps_per_s"], "frames": coll["frames"]}
 
 
-def scaling(ks, frames_per_worker: int = 600, points: int = 1024, map_size: int = 60) -> list[dict]:
+def scaling(ks, frames_per_worker: int = 600, points: int = 1024, map_size: int = 60,
+            policy_device: str = "cpu", num_worlds: int = 1) -> list[dict]:
     rows = []
     for k in ks:
-        cfg = env_config(points, map_size, split="train")
-        r = collector_steps_per_s(cfg, frames_per_worker * k, backend="process", num_collectors=k)
+        cfg = env_config(points, map_size, num_worlds=num_worlds, split="train")
+        r = collector_steps_per_s(cfg, frames_per_worker * k, backend="process", num_collectors=k,
+                                  policy_device=policy_device)
         rows.append({"k": k, "steps_per_s": r["steps_per_s"], "per_worker": r["steps_per_s"] / k})
         base = rows[0]["per_worker"]
         print(f"k={k:3d}  {r['steps_per_s']:8.1f} steps/s  {r['steps_per_s'] / k:6.1f} per worker  "
@@ -128,9 +131,12 @@ def main() -> None:
     p.add_argument("--points", type=int, default=1024, help="observation points")
     p.add_argument("--map-size", type=int, default=60, help="side of the policy's map")
     p.add_argument("--scaling", type=str, default=None, help="comma-separated worker counts, e.g. 1,2,4,8,16")
+    p.add_argument("--policy-device", default="cpu", help="where the workers run the policy (scaling only)")
+    p.add_argument("--worlds", type=int, default=1, help="worlds per worker (scaling only)")
     args = p.parse_args()
     if args.scaling:
-        scaling([int(k) for k in args.scaling.split(",")], max(args.frames // 2, 200), args.points, args.map_size)
+        scaling([int(k) for k in args.scaling.split(",")], max(args.frames // 2, 200), args.points, args.map_size,
+                args.policy_device, args.worlds)
         return
     r = compare(args.frames, args.points, args.map_size)
     print(f"collector (direct, 1 thread): {r['collector_steps_per_s']:.1f} low-level steps/s\n"

@@ -1,28 +1,63 @@
 #!/usr/bin/env bash
-# GPU machine runs: install the carried cp312 wheels; evaluate the baselines on 200 val
-# episodes with 16 workers; try a short paper-preset training (process collectors, CUDA
-# updates) and evaluate its checkpoint.
+# The GPU machine run (16 vCPUs + one H100), in calls of at most 10 minutes each:
+#   PHASE=1  install the carried cp312 wheels (.device/wheels: navfusion + its pure-Python and
+#            cp312 dependencies, see benchmarks/README.md); one-core agent speed; collection
+#            scaling 1 -> 16 workers; then paper-preset training (15 collector processes x 2
+#            worlds, the policy on CUDA in the workers, PPO updates on CUDA) until the call's
+#            time is up — killed, it leaves its last checkpoint in /tmp/train.
+#   PHASE=2  resume that run (resume=...) for TRAIN_S seconds, then evaluate the checkpoint and
+#            the corners+fixed3d baseline on the same 200 val episodes.
+# Results land in $OUT (the device tool's output folder).
 set -u
 export OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 PYTHONPATH=/tmp/pylib
 # Workers build their worlds before the first weight sync; torchrl's 60-120 s default is short.
 export TORCHRL_WEIGHT_SYNC_TIMEOUT=900 WEIGHT_SYNC_TIMEOUT=900
 REPO=$PWD
-python -m pip install -q --no-index --no-deps --target /tmp/pylib .device/wheels/*.whl 2>&1 | tail -2
+[ -d /tmp/pylib/navfusion ] || python -m pip install -q --no-index --no-deps --target /tmp/pylib .device/wheels/*.whl 2>&1 | tail -2
 cd /tmp   # the checkout's navfusion/ (no compiled core) must not shadow the installed one
-python -c "import torch, navfusion._fusion, embreex, torchrl, skfmm; print('torch', torch.__version__, 'cuda', torch.cuda.is_available(), 'cpus', __import__('os').cpu_count())"
-t0=$(date +%s)
-for a in corners fixed2d fbe fbe+fixed2d random; do
-  left=$(( ${EVAL_S:-250} - $(date +%s) + t0 )); [ $left -lt 10 ] && break
-  timeout $left python -m navfusion.evaluation.run agent=$a episodes=200 sim.episodes_per_house=10 workers=16 \
-    progress=false out=$OUT/eval_${a/+/_} 2>&1 | grep -E "^\| \*\*all|steps in" 
-done
-[ -n "${SCALING:-}" ] && timeout ${SCALING_S:-150} python $REPO/benchmarks/bench_collect.py --scaling $SCALING 2>&1 | grep -vE "Warning|warn" | tail -12
-timeout ${TRAIN_S:-170} python -m navfusion.rl.train preset=paper env=full env.num_worlds=${NW:-4} collector=process \
-  collector.num_collectors=${NC:-6} collector.decisions_per_batch=${DPB:-96} \
-  collector.total_frames=${FRAMES:-200000} checkpoint.every=1 eval.every=0 device=cuda \
-  output_dir=$OUT/train 2>&1 | tr '\r' '\n' | grep -v "^\s*$" | grep -vE "^\s+(File|\^|return|raise)" | tail -25
-ls $OUT/train
-[ -f $OUT/train/checkpoint.pt ] && timeout 90 python -m navfusion.evaluation.run agent=learned \
-  checkpoint=$OUT/train/checkpoint.pt episodes=100 sim.episodes_per_house=10 workers=16 progress=false \
-  out=$OUT/learned 2>&1 | grep -E "^\| \*\*all|steps in"
-cd $OUT && tar czf results.tgz --exclude='*.tgz' --exclude='checkpoint.pt' * && ls -la
+python -c "import torch, navfusion._fusion, navfusion._render, navfusion._fmm, torchrl; print('torch', torch.__version__, 'cuda', torch.cuda.is_available(), 'cpus', __import__('os').cpu_count())"
+
+TRAIN=(preset=paper env=full env.num_worlds=2 collector=process collector.num_collectors=${NC:-15}
+       collector.decisions_per_batch=${DPB:-240} collector.policy_device=${POLICY_DEVICE:-cuda}
+       collector.total_frames=${FRAMES:-2000000} checkpoint.every=2 eval.every=0 eval.episodes=0 device=cuda
+       output_dir=/tmp/train)
+train() {  # $1: seconds
+  timeout "$1" python -m navfusion.rl.train "${TRAIN[@]}" "${@:2}" 2>&1 | tr '\r' '\n' | grep -v "^\s*$" \
+    | grep -vE "Warning|warn\(|^\s+(File|\^|return|raise)" | tail -8
+  cp /tmp/train/metrics.csv $OUT/metrics.csv 2>/dev/null
+}
+
+if [ "${PHASE:-1}" = 1 ]; then
+  python - <<'EOF'
+import time
+from navfusion.agent import AgentConfig, make_agent
+from navfusion.sim.world import ObjectNavWorld, WorldConfig
+world = ObjectNavWorld(WorldConfig(split="val", width=160, height=120, predictor="noisy", max_steps=300))
+agent = make_agent("corners", AgentConfig(num_categories=21, width=160, height=120))
+steps, spent = 0, 0.0
+for ep in range(4):
+    obs = world.reset(seed=ep)
+    t = time.perf_counter()
+    agent.reset(obs, seed=ep)
+    done = False
+    while not done:
+        obs, done, _ = world.step(agent.act(obs))
+        steps += 1
+    spent += time.perf_counter() - t
+print(f"one core: corners, noisy predictor: {steps / spent:.1f} full agent steps/s over {steps} steps (world resets excluded)")
+EOF
+  timeout ${SCALING_S:-200} python $REPO/benchmarks/bench_collect.py --scaling ${SCALING:-1,16} --frames 2400 2>&1 \
+    | grep -vE "Warning|warn\(" | tail -4
+  rm -rf /tmp/train
+  train ${TRAIN_S:-300}
+  ls /tmp/train
+else
+  train ${TRAIN_S:-300} resume=/tmp/train/checkpoint.pt
+  cp /tmp/train/checkpoint.pt $OUT/ 2>/dev/null
+  for a in learned fixed3d; do
+    extra=""; [ $a = learned ] && extra="checkpoint=/tmp/train/checkpoint.pt"
+    timeout ${EVAL_S:-120} python -m navfusion.evaluation.run agent=$a $extra episodes=200 sim.episodes_per_house=10 \
+      workers=16 progress=false out=$OUT/eval_$a 2>&1 | grep -E "^\| \*\*all|steps in|Error"
+  done
+fi
+ls -la $OUT
