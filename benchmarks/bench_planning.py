@@ -11,7 +11,8 @@ Groups:
               local window every 25 steps, or the target's cells once seen -> planner ->
               world), with the replanning rule and with a fresh FMM every step (the release);
               target well under 1 ms amortised
-  fmm         one scikit-fmm solve on a 240^2 crop, for scale
+  fmm         one Fast Marching solve on a 240^2 grid (5 % blocked), navfusion's C++ solver
+              (`navfusion.fmm`, the planner's default) and its peer scikit-fmm
 Each result's extra_info holds the per-step figure that matters, the replans per step and
 what triggered them.
 """
@@ -117,10 +118,11 @@ def test_map_update(benchmark, frames, semantics):
     benchmark.extra_info["us_per_update"] = benchmark.stats.stats.mean * 1e6
 
 
+@pytest.mark.parametrize("backend", ["native", "skfmm"])
 @pytest.mark.parametrize("replan", [True, False], ids=["replan-rule", "every-step"])
 @pytest.mark.benchmark(group="planner")
-def test_planner_step(benchmark, replan):
-    planner = FMMPlanner(replan=replan)
+def test_planner_step(benchmark, replan, backend):
+    planner = FMMPlanner(replan=replan, fmm_backend=backend)
     loop = ExplorationLoop(planner, seed=0)
     benchmark.pedantic(loop.act, setup=loop.next_call, rounds=400, iterations=1)
     benchmark.extra_info["ms_per_step"] = benchmark.stats.stats.mean * 1e3
@@ -129,22 +131,24 @@ def test_planner_step(benchmark, replan):
     loop.world.close()
 
 
+@pytest.mark.parametrize("backend", ["native", "skfmm"])
 @pytest.mark.benchmark(group="fmm")
-def test_fmm_240(benchmark):
-    import skfmm
+def test_fmm_240(benchmark, backend):
+    from navfusion import fmm
 
     rng = np.random.default_rng(0)
     free = rng.random((240, 240)) > 0.05
-    phi = np.ma.MaskedArray(np.ones((240, 240)), ~free)
-    phi[120, 120] = 0
-    benchmark(skfmm.distance, phi, dx=1.0)
+    source = np.zeros_like(free)
+    source[120, 120] = free[120, 120] = True
+    benchmark(fmm.distance, free, source, backend=backend)
+    benchmark.extra_info["ms"] = benchmark.stats.stats.mean * 1e3
 
 
 def main(steps: int = 1500) -> None:
     """Run the closed loop with both planner settings and print one table."""
     rows = []
     for replan in (True, False):
-        planner = FMMPlanner(replan=replan)
+        planner = FMMPlanner(replan=replan)  # the native FMM
         loop = ExplorationLoop(planner, seed=0)
         planner_seconds = 0.0
         for _ in range(steps):

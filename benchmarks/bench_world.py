@@ -4,8 +4,9 @@
 
 Groups:
   world-step    one ObjectNavWorld.step at 160 x 120 with depth + oracle semantics (render +
-                motion + predictor), per renderer; targets >= 300 steps/s with Embree
-  render        one frame of the renderer alone, per renderer, on the same poses
+                motion + predictor), per renderer; target >= 300 steps/s
+  render        one frame of the renderer alone, per renderer, on the same poses (Embree ray
+                casting is the peer of the C++ rasteriser)
   noise         the depth noise models on one 160 x 120 frame
   generation    a house + its NavGrid + 50 episodes; target <= 2 s
 Each result's extra_info holds the rate in the unit that matters (steps/s, frames/s).
@@ -26,7 +27,7 @@ from navfusion.sim.motion import Action  # noqa: E402
 from navfusion.sim.world import ObjectNavWorld, WorldConfig  # noqa: E402
 
 WIDTH, HEIGHT = 160, 120
-RENDERERS = ["embree", "pybullet"]
+RENDERERS = ["raster", "embree", "pybullet"]
 
 
 def _actions(seed: int = 0, n: int = 4096) -> itertools.cycle:

@@ -142,4 +142,33 @@ int64_t fmm_distance(const uint8_t* domain, const uint8_t* sources, int h, int w
   return count;
 }
 
+void descent_path(const double* T, int h, int w, int64_t start, std::vector<int64_t>& path) {
+  static constexpr int kSteps[8][2] = {{-1, 0}, {1, 0}, {0, -1}, {0, 1}, {-1, -1}, {-1, 1}, {1, -1}, {1, 1}};
+  const double diagonal = std::sqrt(2.0);
+  const int64_t n = int64_t(h) * w;
+  path.clear();
+  if (start < 0 || start >= n || !(T[start] < kInf)) return;
+  int64_t i = start;
+  path.push_back(i);
+  for (int64_t guard = 0; guard < n; ++guard) {
+    const int r = static_cast<int>(i / w), c = static_cast<int>(i % w);
+    const double here = T[i];
+    double best = 0.0;
+    int64_t choice = i;
+    for (const auto& s : kSteps) {
+      const int rr = r + s[0], cc = c + s[1];
+      if (rr < 0 || rr >= h || cc < 0 || cc >= w) continue;
+      const int64_t j = i + int64_t(s[0]) * w + s[1];
+      const double there = T[j];
+      const bool diag = s[0] != 0 && s[1] != 0;
+      if (there == kInf || (diag && (T[i + int64_t(s[0]) * w] == kInf || T[i + s[1]] == kInf))) continue;
+      const double slope = (here - there) / (diag ? diagonal : 1.0);
+      if (slope > best) best = slope, choice = j;
+    }
+    if (choice == i) break;
+    path.push_back(choice);
+    i = choice;
+  }
+}
+
 }  // namespace navfusion

@@ -16,4 +16,11 @@ namespace navfusion {
 int64_t fmm_distance(const uint8_t* domain, const uint8_t* sources, int h, int w, double band,
                      int order, double* out, int64_t stop_cell = -1, double stop_margin = 0.0);
 
+// The steepest-descent path of a distance field from cell `start` (flat index into h*w, +inf
+// = unreachable): from each cell to the 8-neighbour with the largest (T_here - T_there) /
+// step length, ties to the first of (-1,0), (1,0), (0,-1), (0,1), (-1,-1), (-1,1), (1,-1),
+// (1,1); a diagonal step needs both side cells reachable; the path ends where no neighbour is
+// lower. Appends the flat indices, start first, to `path` (empty if T[start] is not finite).
+void descent_path(const double* T, int h, int w, int64_t start, std::vector<int64_t>& path);
+
 }  // namespace navfusion

@@ -3,6 +3,8 @@
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
 
+#include <vector>
+
 #include "fmm.hpp"
 
 namespace py = pybind11;
@@ -31,4 +33,18 @@ PYBIND11_MODULE(_fmm, m) {
       py::arg("domain"), py::arg("sources"), py::arg("band") = 0.0, py::arg("order") = 2,
       py::arg("stop_cell") = -1, py::arg("stop_margin") = 0.0,
       "(distance (h, w) float64 in cells, inf where unreachable; number of frozen cells)");
+  m.def(
+      "descent_path",
+      [](const py::array_t<double, py::array::c_style>& dist, int64_t start) {
+        if (dist.ndim() != 2) throw std::invalid_argument("dist must be a 2D array");
+        std::vector<int64_t> path;
+        {
+          py::gil_scoped_release release;
+          navfusion::descent_path(dist.data(), static_cast<int>(dist.shape(0)), static_cast<int>(dist.shape(1)),
+                                  start, path);
+        }
+        return py::array_t<int64_t>(static_cast<py::ssize_t>(path.size()), path.data());
+      },
+      py::arg("dist"), py::arg("start"),
+      "(L,) int64 flat indices of the steepest-descent path from `start` (empty if unreachable)");
 }

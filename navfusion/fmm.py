@@ -72,3 +72,18 @@ def _skfmm_distance(domain, sources, band, order) -> np.ndarray:
     out[~domain] = np.inf
     out[src] = 0.0
     return out
+
+
+def descent_path(dist: np.ndarray, start: int) -> np.ndarray:
+    """(L,) intp flat indices of the steepest-descent path of a distance field `dist` ((h, w)
+    float64, +inf = unreachable) from flat cell `start`, start first; empty where dist[start]
+    is not finite. Each step goes to the 8-neighbour with the largest drop per unit length
+    (ties: the first of up, down, left, right, then the diagonals up-left, up-right,
+    down-left, down-right); a diagonal step needs both side cells reachable, so paths never slip
+    between two blocked cells that touch at a corner; the path ends where no neighbour is lower."""
+    from navfusion import _fmm
+
+    dist = np.ascontiguousarray(dist, dtype=np.float64)
+    if dist.ndim != 2:
+        raise ValueError(f"dist must be a 2D array, got shape {dist.shape}")
+    return _fmm.descent_path(dist, int(start)).astype(np.intp, copy=False)

@@ -48,8 +48,6 @@ from navfusion import fmm
 STOP, MOVE_FORWARD, TURN_LEFT, TURN_RIGHT = 0, 1, 2, 3
 ACTION_NAMES = ("STOP", "MOVE_FORWARD", "TURN_LEFT", "TURN_RIGHT")
 
-_NEIGHBOURS = ((-1, 0), (1, 0), (0, -1), (0, 1), (-1, -1), (-1, 1), (1, -1), (1, 1))
-_STEPS = tuple((dr, dc, math.hypot(dr, dc)) for dr, dc in _NEIGHBOURS)
 # How much longer (cells) a replanned path may get before the cheap bounded solve gives up.
 _DETOUR_CELLS = 60.0
 
@@ -86,7 +84,6 @@ class _Plan:
     r0: int
     c0: int
     dist: np.ndarray        # (h, w) float64 cells to the approach region, inf = not reached
-    down: dict              # flat crop index -> the neighbour one step downhill (filled lazily)
     domain: np.ndarray      # (h, w) bool cells the field could use
     traversable: np.ndarray  # (h, w) bool the map's traversability when planned
     goals: np.ndarray       # (K, 2) int64 the goal cells planned for
@@ -457,7 +454,7 @@ class FMMPlanner:
             approach = np.zeros_like(domain)
             approach[target] = True
             dist = self._fmm(domain, approach, stop_at=a)
-        return _Plan(r0, c0, dist, {}, domain, trav_crop, goals.copy(), zone, fallback,
+        return _Plan(r0, c0, dist, domain, trav_crop, goals.copy(), zone, fallback,
                      self._step, self._marks_version, self._marks_removed)
 
     def _fmm(self, domain: np.ndarray, approach: np.ndarray,
@@ -467,7 +464,7 @@ class FMMPlanner:
         than `band` cells when that is given. With `stop_at` (the agent's crop cell) the
         native solver stops a step and a few cells beyond the agent's distance: following
         the field only ever reads cells nearer to the goal than the agent, and their
-        neighbours (`_downhill`, `_forward_progress`); a cell left out reads as unreachable,
+        neighbours (`fmm.descent_path`, `_forward_progress`); a cell left out reads as unreachable,
         which makes the agent replan if it ever stands there."""
         if not approach.any():
             return np.full(domain.shape, np.inf)
@@ -487,25 +484,14 @@ class FMMPlanner:
     # ---------------------------------------------------------- following
     def _trace(self, plan: _Plan, ai) -> np.ndarray | None:
         """(L,) intp flat crop indices of the descent path from the agent's cell to the
-        approach region (first = the agent's cell); None if the field does not cover it."""
+        approach region (first = the agent's cell; `fmm.descent_path`); None if the field does
+        not cover it."""
         h, w = plan.shape
         r, c = ai[0] - plan.r0, ai[1] - plan.c0
         if not (0 <= r < h and 0 <= c < w):
             return None
-        i = r * w + c
-        if not math.isfinite(plan.dist.flat[i]):
-            return None
-        down, dist = plan.down, memoryview(plan.dist.reshape(-1))
-        path = [i]
-        for _ in range(h * w):
-            j = down.get(i)
-            if j is None:
-                j = down[i] = _downhill(dist, i, h, w)
-            if j == i:
-                break
-            path.append(j)
-            i = j
-        return np.asarray(path, dtype=np.intp)
+        path = fmm.descent_path(plan.dist, r * w + c)
+        return path if len(path) else None
 
     def _path_changed(self, plan: _Plan, trav, path) -> bool:
         """Whether a cell on or next to the remaining path changed in the map since planning.
@@ -648,29 +634,6 @@ def _nearest_reachable(domain: np.ndarray, a, goals: np.ndarray) -> tuple[int, i
     d = np.where(reachable, distance_transform_edt(not_goal), np.inf)
     k = int(np.argmin(d))
     return (k // domain.shape[1], k % domain.shape[1])
-
-
-def _downhill(dist, i: int, h: int, w: int) -> int:
-    """The 8-neighbour of flat cell `i` with the steepest descent of `dist` (a flat float64
-    memoryview of an (h, w) field, inf = unreachable), or `i` itself where none is lower.
-    A diagonal step needs both side cells reachable, so paths never slip between two blocked
-    cells that touch at a corner. Ties go to the first neighbour in `_NEIGHBOURS`."""
-    r, c = divmod(i, w)
-    here = dist[i]
-    best, choice = 0.0, i
-    inf = math.inf
-    for dr, dc, length in _STEPS:
-        rr, cc = r + dr, c + dc
-        if rr < 0 or rr >= h or cc < 0 or cc >= w:
-            continue
-        j = i + dr * w + dc
-        there = dist[j]
-        if there == inf or (dr and dc and (dist[i + dr * w] == inf or dist[i + dc] == inf)):
-            continue
-        slope = (here - there) / length
-        if slope > best:
-            best, choice = slope, j
-    return choice
 
 
 def _line_free(plan: _Plan, start, end) -> bool:

@@ -2,6 +2,8 @@
 distances, the band and stop_at cut-offs, and bad input."""
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -92,3 +94,52 @@ def test_bad_input():
         fmm.distance(domain, sources, stop_at=(10, 0))
     with pytest.raises(ValueError, match="native"):
         fmm.distance(domain, sources, backend="skfmm", stop_at=(1, 1))
+
+
+def reference_descent_path(dist: np.ndarray, start: int) -> list[int]:
+    """The path rule of navfusion.fmm.descent_path, written out in Python."""
+    h, w = dist.shape
+    flat = dist.ravel()
+    if not np.isfinite(flat[start]):
+        return []
+    steps = [(-1, 0), (1, 0), (0, -1), (0, 1), (-1, -1), (-1, 1), (1, -1), (1, 1)]
+    path, i = [start], start
+    while True:
+        r, c = divmod(i, w)
+        best, choice = 0.0, i
+        for dr, dc in steps:
+            rr, cc = r + dr, c + dc
+            if not (0 <= rr < h and 0 <= cc < w):
+                continue
+            j = i + dr * w + dc
+            if flat[j] == np.inf or (dr and dc and (flat[i + dr * w] == np.inf or flat[i + dc] == np.inf)):
+                continue
+            slope = (flat[i] - flat[j]) / math.hypot(dr, dc)
+            if slope > best:
+                best, choice = slope, j
+        if choice == i:
+            return path
+        path.append(choice)
+        i = choice
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_descent_path_matches_the_reference(seed):
+    domain, sources = random_grid(seed, blocked=0.15)
+    dist = fmm.distance(domain, sources)
+    if seed % 2:
+        dist = np.where(np.isfinite(dist), np.round(dist), np.inf)  # integer fields: many ties
+    rng = np.random.default_rng(seed)
+    starts = rng.integers(0, dist.size, 40)
+    for s in starts:
+        got = fmm.descent_path(dist, int(s))
+        assert got.tolist() == reference_descent_path(dist, int(s))
+        if len(got):
+            assert sources.ravel()[got[-1]] or dist.ravel()[got[-1]] == dist.ravel()[got].min()
+            assert np.all(np.diff(dist.ravel()[got]) < 0)
+
+
+def test_descent_path_does_not_cut_corners():
+    dist = np.array([[2.0, np.inf], [np.inf, 0.0]])
+    assert fmm.descent_path(dist, 0).tolist() == [0]  # the diagonal passes between two walls
+    assert len(fmm.descent_path(dist, 1)) == 0
