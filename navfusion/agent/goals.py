@@ -174,8 +174,9 @@ class FrontierExplorer(Explorer):
         self._last_choice = -10**9
 
     def choose(self, agent) -> np.ndarray:
-        import skfmm
         from scipy import ndimage
+
+        from navfusion import fmm
 
         self._last_choice = agent.step
         m = agent.map
@@ -201,16 +202,12 @@ class FrontierExplorer(Explorer):
             frontier &= sizes[labels] >= self.min_cells
         if not frontier.any():
             return self._fallback(agent)
-        phi = np.ones(frontier.shape)
         ar, ac = r_a - r0, c_a - c0
-        phi[ar, ac] = -1.0
         domain = free.copy()
         domain[ar, ac] = True
-        try:
-            d = skfmm.distance(np.ma.MaskedArray(phi, ~domain), dx=1.0)
-        except ValueError:
-            return self._fallback(agent)
-        d = np.ma.filled(d, np.inf)
+        source = np.zeros_like(domain)
+        source[ar, ac] = True
+        d = fmm.distance(domain, source)  # geodesic cells from the agent, inf = unreachable
         d[~frontier] = np.inf
         d[d < self.min_distance_m / m.config.cell_size_m] = np.inf
         if not np.isfinite(d).any():
