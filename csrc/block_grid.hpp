@@ -149,6 +149,58 @@ class BlockGrid {
     }
   }
 
+  // --- Batched nearest-first queries (PointMap::integrate's first phase) -------------------
+  // A query is split into steps so that many queries can have their memory reads in flight at
+  // once: candidates() lists the block slots to read, the caller prefetches them, reads the
+  // head chunk indices, prefetches those chunks, and only then scans them.
+
+  // True when a ball of radius r reaches at most one neighbour block per axis (r < block / 2),
+  // which candidates() needs.
+  bool small_radius(double r) const { return 2.0 * (r + kEps) < block_size_; }
+
+  // The block slots that may hold a point within r of p (r must be small_radius): the own
+  // block first, then up to 7 neighbours with their (shrunk) squared gap to p; a block whose
+  // brick does not exist is left out. Returns the count (<= 8). Same candidates, in the same
+  // order, as for_each_chunk_nearest_first.
+  int candidates(float px, float py, float pz, double r, const int32_t** slots, double* gap2) const {
+    const double p[3] = {px, py, pz};
+    int64_t k[3], step[3];
+    double g2a[3];
+    for (int a = 0; a < 3; ++a) {
+      k[a] = block_of(p[a]);
+      const double lo = p[a] - double(k[a]) * block_size_, hi = block_size_ - lo;
+      step[a] = lo < hi ? -1 : 1;
+      const double g = (lo < hi ? lo : hi) - kEps;
+      g2a[a] = g > 0.0 ? g * g : 0.0;
+    }
+    const double r2 = (r + kEps) * (r + kEps);
+    const int64_t own_key = pack(k[0] >> kBrickBits, k[1] >> kBrickBits, k[2] >> kBrickBits);
+    const int32_t own_brick = find_brick(own_key);
+    int count = 0;
+    if (own_brick >= 0) {
+      slots[0] = bricks_.row(own_brick) + local_index(k[0], k[1], k[2]);
+      gap2[0] = 0.0;
+      count = 1;
+    }
+    static constexpr int kOrder[7] = {4, 2, 1, 6, 5, 3, 7};  // single axes, pairs, the corner
+    for (int m : kOrder) {
+      const double g2 = ((m & 4) ? g2a[0] : 0.0) + ((m & 2) ? g2a[1] : 0.0) + ((m & 1) ? g2a[2] : 0.0);
+      if (g2 > r2) continue;
+      const int64_t bx = k[0] + ((m & 4) ? step[0] : 0), by = k[1] + ((m & 2) ? step[1] : 0),
+                    bz = k[2] + ((m & 1) ? step[2] : 0);
+      const int64_t key = pack(bx >> kBrickBits, by >> kBrickBits, bz >> kBrickBits);
+      const int32_t brick = key == own_key ? own_brick : find_brick(key);
+      if (brick < 0) continue;
+      slots[count] = bricks_.row(brick) + local_index(bx, by, bz);
+      gap2[count] = g2;
+      ++count;
+    }
+    return count;
+  }
+
+  const Chunk& chunk(int32_t c) const { return chunks_[c]; }
+  void prefetch_chunk(int32_t c) const { __builtin_prefetch(&chunks_[c]); }
+
   size_t nbytes() const {
     return bricks_.nbytes() + chunks_.nbytes() + table_keys_.capacity() * sizeof(int64_t) +
            table_vals_.capacity() * sizeof(int32_t);

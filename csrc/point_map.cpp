@@ -92,7 +92,8 @@ constexpr double kMaxCoordinate = 1.0e5;
 
 PointMap::PointMap(const PointMapConfig& c)
     : cfg_(c), M_(c.num_classes), grid_(c.block_size), xyz_(3), probs_(c.num_classes),
-      logp_(c.num_classes), links_(kOctants), consistency_(1), flags_(1) {
+      logp_(c.num_classes), links_(kOctants), consistency_(1), flags_(1),
+      call_head_(kCallBuckets, -1) {
   if (c.num_classes < 1 || c.num_classes > 4096)
     throw InputError("num_classes must be in [1, 4096], got " + std::to_string(c.num_classes));
   if (!(c.block_size > 0.0) || !std::isfinite(c.block_size))
@@ -109,6 +110,8 @@ PointMap::PointMap(const PointMapConfig& c)
   merge2_ = square32(c.merge_radius);
   link_lo2_ = square32(c.link_radius_min);
   link_hi2_ = square32(c.link_radius_max);
+  // Cells a little over twice the merge radius: a merge ball meets at most 2 cells per axis.
+  call_cell_ = 2.0 * (c.merge_radius + 1e-6) * 1.001;
 }
 
 void PointMap::validate(const float* points, const float* probs, int64_t n) const {
@@ -184,61 +187,164 @@ int32_t PointMap::nearest_within_merge(float px, float py, float pz) const {
   return best;
 }
 
-int64_t PointMap::count_inserts(const float* points, int64_t n) const {
-  // A read-only replay: which rows would be appended (fused neither into the map nor into an
-  // earlier appended row of this call)?
-  BlockGrid fresh(cfg_.block_size);
-  int64_t count = 0;
+void PointMap::nearest_stored(const float* points, int64_t n, int32_t* best_out, float* d2_out) const {
+  // The nearest stored point (d2 < merge2, ties to the lowest index) of every row, against the
+  // map as it is: rows do not depend on each other here, so their memory reads are batched:
+  // all block slots of a batch are requested, then all head chunks, then the chunks are
+  // scanned (nearest first, pruned by the shrinking bound, as nearest_within_merge).
+  const double r = cfg_.merge_radius;
+  if (!grid_.small_radius(r)) {
+    for (int64_t i = 0; i < n; ++i) {
+      best_out[i] = nearest_within_merge(points[i * 3], points[i * 3 + 1], points[i * 3 + 2]);
+      if (best_out[i] >= 0) {
+        const float* q = xyz_.row(best_out[i]);
+        d2_out[i] = dist2(points[i * 3], points[i * 3 + 1], points[i * 3 + 2], q[0], q[1], q[2]);
+      } else {
+        d2_out[i] = merge2_;
+      }
+    }
+    return;
+  }
+  constexpr int kBatch = 32;
+  const int32_t* slots[kBatch][8];
+  int32_t heads[kBatch][8];
+  double gap2[kBatch][8];
+  int count[kBatch];
+  for (int64_t base = 0; base < n; base += kBatch) {
+    const int m = int(std::min<int64_t>(kBatch, n - base));
+    for (int b = 0; b < m; ++b) {
+      const float* p = points + (base + b) * 3;
+      count[b] = grid_.candidates(p[0], p[1], p[2], r, slots[b], gap2[b]);
+      for (int c = 0; c < count[b]; ++c) __builtin_prefetch(slots[b][c]);
+    }
+    for (int b = 0; b < m; ++b)
+      for (int c = 0; c < count[b]; ++c) {
+        heads[b][c] = *slots[b][c];
+        if (heads[b][c] >= 0) grid_.prefetch_chunk(heads[b][c]);
+      }
+    for (int b = 0; b < m; ++b) {
+      const float* p = points + (base + b) * 3;
+      const float px = p[0], py = p[1], pz = p[2];
+      int32_t best = -1;
+      float best_d2 = merge2_;  // strictly closer than the merge radius
+      for (int c = 0; c < count[b]; ++c) {
+        if (gap2[b][c] > double(best_d2)) continue;
+        for (int32_t h = heads[b][c]; h >= 0;) {
+          const Chunk& ch = grid_.chunk(h);
+          // Branch-free over the slots (unused ones are at +inf).
+          for (int s = 0; s < Chunk::kCapacity; ++s) {
+            const float d2 = dist2(px, py, pz, ch.x[s], ch.y[s], ch.z[s]);
+            const int32_t j = ch.id[s];
+            const bool better = (d2 < best_d2) | ((d2 == best_d2) & (best >= 0) & (j < best));
+            best_d2 = better ? d2 : best_d2;
+            best = better ? j : best;
+          }
+          h = ch.next;
+        }
+      }
+      best_out[base + b] = best;
+      d2_out[base + b] = best_d2;
+    }
+  }
+}
+
+int64_t PointMap::resolve_within_call(const float* points, int64_t n, int32_t* target, const float* target_d2) {
+  // Rows in order: row r also sees the points appended by rows before it in this call (their
+  // ids follow every stored id). target[r] becomes the fuse target, or -1 for an append.
+  // Those points are few, so they live in a small hash of cells of side call_cell_ (> 2 merge
+  // radii: the merge ball of a row meets at most 2 cells per axis). Returns the appends.
+  const int32_t first_new = static_cast<int32_t>(size());
+  const double re = cfg_.merge_radius + 1e-6;
+  const double inv = 1.0 / call_cell_;
+  auto cell = [inv](double v) {
+    const double q = v * inv;
+    const int64_t t = static_cast<int64_t>(q);
+    return t - (q < double(t));
+  };
+  auto bucket = [](int64_t cx, int64_t cy, int64_t cz) {
+    uint64_t k = uint64_t(cx) * 0x9e3779b97f4a7c15ULL ^ uint64_t(cy) * 0xc2b2ae3d27d4eb4fULL ^
+                 uint64_t(cz) * 0x165667b19e3779f9ULL;
+    k ^= k >> 29;
+    return int(k & (kCallBuckets - 1));
+  };
+  call_next_.clear();
+  call_xyz_.clear();
+  int32_t added = 0;
   for (int64_t r = 0; r < n; ++r) {
     const float px = points[r * 3], py = points[r * 3 + 1], pz = points[r * 3 + 2];
-    if (nearest_within_merge(px, py, pz) >= 0) continue;
-    bool near_fresh = false;
-    fresh.for_each_in_radius(px, py, pz, cfg_.merge_radius, [&](int32_t, float qx, float qy, float qz) {
-      near_fresh = near_fresh || dist2(px, py, pz, qx, qy, qz) < merge2_;
-    });
-    if (near_fresh) continue;
-    fresh.insert(static_cast<int32_t>(count++), px, py, pz);
+    int32_t best = target[r];
+    float best_d2 = target_d2[r];
+    if (added > 0) {
+      const int64_t x0 = cell(px - re), x1 = cell(px + re), y0 = cell(py - re), y1 = cell(py + re),
+                    z0 = cell(pz - re), z1 = cell(pz + re);
+      for (int64_t cx = x0; cx <= x1; ++cx)
+        for (int64_t cy = y0; cy <= y1; ++cy)
+          for (int64_t cz = z0; cz <= z1; ++cz)
+            for (int32_t e = call_head_[bucket(cx, cy, cz)]; e >= 0; e = call_next_[e]) {
+              const float* q = &call_xyz_[size_t(e) * 3];
+              const float d2 = dist2(px, py, pz, q[0], q[1], q[2]);
+              const int32_t j = first_new + e;
+              if (d2 < best_d2 || (d2 == best_d2 && best >= 0 && j < best)) {
+                best_d2 = d2;
+                best = j;
+              }
+            }
+    }
+    target[r] = best;
+    if (best >= 0) continue;
+    const int bkt = bucket(cell(px), cell(py), cell(pz));
+    if (call_head_[bkt] < 0) call_touched_.push_back(bkt);
+    call_next_.push_back(call_head_[bkt]);
+    call_head_[bkt] = added++;
+    call_xyz_.push_back(px);
+    call_xyz_.push_back(py);
+    call_xyz_.push_back(pz);
   }
-  return count;
+  for (int bkt : call_touched_) call_head_[bkt] = -1;
+  call_touched_.clear();
+  return added;
 }
 
 IntegrateStats PointMap::integrate(const float* points, const float* probs, int64_t n) {
+  // Exact and in row order, in four phases:
+  // 1. the nearest stored point of every row against the map before the call (rows are
+  //    independent here, so memory reads of many rows overlap);
+  // 2. rows in order against the points appended earlier in the same call (positions never
+  //    move, so these are the only points phase 1 missed): fuse target or append;
+  // 3. fusions and appends in row order (fusion into one point does not commute);
+  // 4. links of the new points: every link is the lexicographic minimum of (d2, index) over
+  //    its candidates, so the order of the updates does not matter.
+  // Phases 1-2 change nothing, so bad input and capacity are refused before any change.
   validate(points, probs, n);
-  if (size() + n > cfg_.max_points) {
-    const int64_t would = count_inserts(points, n);
-    if (size() + would > cfg_.max_points)
-      throw CapacityError("integrate would store " + std::to_string(size() + would) +
-                          " points, more than max_points = " + std::to_string(cfg_.max_points));
-  }
+  target_.resize(size_t(n));
+  target_d2_.resize(size_t(n));
+  nearest_stored(points, n, target_.data(), target_d2_.data());
+  const int64_t would = resolve_within_call(points, n, target_.data(), target_d2_.data());
+  if (size() + would > cfg_.max_points)
+    throw CapacityError("integrate would store " + std::to_string(size() + would) +
+                        " points, more than max_points = " + std::to_string(cfg_.max_points));
+  const int32_t first_new = static_cast<int32_t>(size());
   IntegrateStats stats;
+  stats.inserted = would;
+  stats.fused = n - would;
   std::vector<float> p(M_);
-  // The own block of row r + 8 is requested, and its head chunk for row r + 4, while row r is
-  // processed: the chunk is usually where the nearest point lives.
-  constexpr int64_t kAhead = 8;
-  for (int64_t r = 0; r < std::min(n, kAhead); ++r)
-    grid_.prefetch(points[r * 3], points[r * 3 + 1], points[r * 3 + 2], 0);
+  constexpr int64_t kAhead = 4;  // fuse targets are known: request their rows early
   for (int64_t r = 0; r < n; ++r) {
-    if (r + kAhead < n) {
-      const float* a = points + (r + kAhead) * 3;
-      grid_.prefetch(a[0], a[1], a[2], 0);
-    }
-    if (r + kAhead / 2 < n) {
-      const float* a = points + (r + kAhead / 2) * 3;
-      grid_.prefetch(a[0], a[1], a[2], 1);
+    if (r + kAhead < n && target_[r + kAhead] >= 0 && target_[r + kAhead] < first_new) {
+      const float* row = probs_.row(target_[r + kAhead]);
+      __builtin_prefetch(row);
+      __builtin_prefetch(row + M_ - 1);
     }
     const float* in = probs + r * M_;
     const float inv = 1.0f / lane_sum(M_, [in](int k) { return in[k]; });
     for (int k = 0; k < M_; ++k) p[k] = in[k] * inv;
-    const float px = points[r * 3], py = points[r * 3 + 1], pz = points[r * 3 + 2];
-    const int32_t q = nearest_within_merge(px, py, pz);
-    if (q >= 0) {
-      fuse_into(q, p.data());
-      ++stats.fused;
+    if (target_[r] >= 0) {
+      fuse_into(target_[r], p.data());
     } else {
-      link_new_point(append(px, py, pz, p.data()));
-      ++stats.inserted;
+      append(points[r * 3], points[r * 3 + 1], points[r * 3 + 2], p.data());
     }
   }
+  link_new_points(first_new, static_cast<int32_t>(size()));
   return stats;
 }
 
@@ -287,13 +393,18 @@ void PointMap::insert_unmerged(const float* points, const float* probs, int64_t 
     if (std::fabs(sum - 1.0) > 1e-3)
       throw InputError("probs[" + std::to_string(r) + "] sums to " + std::to_string(sum) + ", not 1");
   }
-  // On a broken precondition the map is left partly filled: load() only uses a fresh map.
+  // On a broken precondition the map is left partly filled (its links exact): load() only
+  // uses a fresh map.
+  const int32_t first_new = static_cast<int32_t>(size());
   for (int64_t r = 0; r < n; ++r) {
     const float px = points[r * 3], py = points[r * 3 + 1], pz = points[r * 3 + 2];
-    if (nearest_within_merge(px, py, pz) >= 0)
+    if (nearest_within_merge(px, py, pz) >= 0) {
+      link_new_points(first_new, static_cast<int32_t>(size()));
       throw InputError("points[" + std::to_string(r) + "] lies within merge_radius of an earlier point");
-    link_new_point(append(px, py, pz, probs + r * M_));
+    }
+    append(px, py, pz, probs + r * M_);
   }
+  link_new_points(first_new, static_cast<int32_t>(size()));
 }
 
 void PointMap::fuse_into(int32_t q, const float* p) {
@@ -340,33 +451,42 @@ void PointMap::mark_links_dirty(int32_t j) {
   }
 }
 
-void PointMap::link_new_point(int32_t i) {
-  const float* pi = xyz_.row(i);
-  const float px = pi[0], py = pi[1], pz = pi[2];
-  float best_d2[kOctants];
-  int32_t best[kOctants];
-  std::fill(best_d2, best_d2 + kOctants, std::numeric_limits<float>::infinity());
-  std::fill(best, best + kOctants, -1);
-  grid_.for_each_in_radius(px, py, pz, cfg_.link_radius_max, [&](int32_t j, float qx, float qy, float qz) {
-    if (j == i) return;
-    const float d2 = dist2(px, py, pz, qx, qy, qz);
-    if (d2 < link_lo2_ || d2 > link_hi2_) return;
-    const int o = octant(px, py, pz, qx, qy, qz);
-    if (d2 < best_d2[o] || (d2 == best_d2[o] && j < best[o])) {
-      best_d2[o] = d2;
-      best[o] = j;
-    }
-    // Is the new point i nearer to j than j's current link in i's octant? i has the highest
-    // index, so it wins only when strictly nearer.
-    int32_t& lj = links_.row(j)[octant(qx, qy, qz, px, py, pz)];
-    if (lj >= 0) {
-      const float* pk = xyz_.row(lj);
-      if (!(d2 < dist2(qx, qy, qz, pk[0], pk[1], pk[2]))) return;
-    }
-    lj = i;
-    mark_links_dirty(j);
-  });
-  std::copy(best, best + kOctants, links_.row(i));
+void PointMap::link_new_points(int32_t first, int32_t end) {
+  // Links of the new points [first, end) and their effect on the older points' links. A link
+  // is the minimum of (d2, index) over the points in its octant and distance range, so each
+  // new point i takes the minimum over everything it finds (old and new points alike) for its
+  // own row, and offers itself to every old point it finds; a new point's row is left to its
+  // own search. The order of the new points does not matter.
+  for (int32_t i = first; i < end; ++i) {
+    const float* pi = xyz_.row(i);
+    const float px = pi[0], py = pi[1], pz = pi[2];
+    int32_t own[kOctants];
+    float own_d2[kOctants];
+    std::fill(own, own + kOctants, -1);
+    std::fill(own_d2, own_d2 + kOctants, std::numeric_limits<float>::infinity());
+    grid_.for_each_in_radius(px, py, pz, cfg_.link_radius_max, [&](int32_t j, float qx, float qy, float qz) {
+      if (j == i) return;
+      const float d2 = dist2(px, py, pz, qx, qy, qz);
+      if (d2 < link_lo2_ || d2 > link_hi2_) return;
+      const int o = octant(px, py, pz, qx, qy, qz);
+      if (d2 < own_d2[o] || (d2 == own_d2[o] && j < own[o])) {
+        own_d2[o] = d2;
+        own[o] = j;
+      }
+      if (j >= first) return;
+      // Is i nearer to the old point j than j's link in i's octant (ties: lower index)?
+      const int oj = octant(qx, qy, qz, px, py, pz);
+      int32_t& cur = links_.row(j)[oj];
+      if (cur >= 0) {
+        const float* pk = xyz_.row(cur);
+        const float cur_d2 = dist2(qx, qy, qz, pk[0], pk[1], pk[2]);
+        if (d2 > cur_d2 || (d2 == cur_d2 && !(i < cur))) return;
+      }
+      cur = i;
+      mark_links_dirty(j);
+    });
+    std::copy(own, own + kOctants, links_.row(i));
+  }
 }
 
 float PointMap::kl_max(int64_t i) const {
@@ -395,19 +515,20 @@ void PointMap::refresh_consistency() {
   // point it links to changed. Links are not symmetric, so the last case needs a scan of all
   // links against a bitmap of the changed points (P / 8 bytes: stays in cache). The scan is
   // branch-free: a missing link (-1) reads bit P, which is never set.
-  std::vector<uint64_t> changed(P / 64 + 1, 0);
-  for (int32_t i : dirty_probs_) changed[i >> 6] |= uint64_t(1) << (i & 63);
+  // changed[j + 1] = 1 for a point j whose probabilities changed; changed[0] (no link, -1)
+  // stays 0. One byte per point (P bytes stay in L2) and no shifts: a plain load per link.
+  std::vector<uint8_t> changed(size_t(P) + 1, 0);
+  for (int32_t i : dirty_probs_) changed[size_t(i) + 1] = 1;
+  const uint8_t* C = changed.data() + 1;
   stale_.clear();
   for (int64_t base = 0; base < P; base += RowStore<int32_t>::kRows) {
     const int32_t* L = links_.row(base);
     const uint8_t* F = &flags_[base];
     const int64_t rows = std::min<int64_t>(RowStore<int32_t>::kRows, P - base);
     for (int64_t r = 0; r < rows; ++r) {
-      uint64_t stale = F[r];
-      for (int o = 0; o < kOctants; ++o) {
-        const uint32_t j = std::min(uint32_t(L[r * kOctants + o]), uint32_t(P));
-        stale |= changed[j >> 6] >> (j & 63) & 1;
-      }
+      const int32_t* l = L + r * kOctants;
+      const unsigned stale = F[r] | C[l[0]] | C[l[1]] | C[l[2]] | C[l[3]] | C[l[4]] | C[l[5]] |
+                             C[l[6]] | C[l[7]];
       if (stale) stale_.push_back(int32_t(base + r));
     }
   }
@@ -521,8 +642,9 @@ void PointMap::sample(int64_t k, uint64_t seed, float* out) {
 }
 
 size_t PointMap::nbytes() const {
-  return xyz_.nbytes() + probs_.nbytes() + logp_.nbytes() + links_.nbytes() + consistency_.nbytes() +
-         flags_.nbytes() + (dirty_probs_.capacity() + dirty_links_.capacity()) * sizeof(int32_t) +
+  return xyz_.nbytes() + probs_.nbytes() + logp_.nbytes() + links_.nbytes() +
+         consistency_.nbytes() + flags_.nbytes() +
+         (dirty_probs_.capacity() + dirty_links_.capacity()) * sizeof(int32_t) +
          grid_.nbytes() + sizeof(*this);
 }
 

@@ -18,7 +18,7 @@
 //   probabilities changed.
 //
 // Memory per point: xyz (12 B) + probs and log-probs (8 M B) + links (32 B) + consistency (4 B)
-// + flags (1 B) + its share of the grid (~20-40 B).
+// + flags (1 B) + its share of the grid (~20-50 B).
 #pragma once
 
 #include <cstdint>
@@ -106,11 +106,12 @@ class PointMap {
 
  private:
   void validate(const float* points, const float* probs, int64_t n) const;
-  int64_t count_inserts(const float* points, int64_t n) const;
   int32_t nearest_within_merge(float px, float py, float pz) const;
+  void nearest_stored(const float* points, int64_t n, int32_t* best, float* best_d2) const;
+  int64_t resolve_within_call(const float* points, int64_t n, int32_t* target, const float* best_d2);
   void fuse_into(int32_t q, const float* p_normalised);
   int32_t append(float px, float py, float pz, const float* p_normalised);
-  void link_new_point(int32_t i);
+  void link_new_points(int32_t first, int32_t end);
   void mark_links_dirty(int32_t i);
   float kl_max(int64_t i) const;
 
@@ -126,6 +127,16 @@ class PointMap {
   RowStore<uint8_t> flags_;      // bit 0: probs changed, bit 1: links changed
   std::vector<int32_t> dirty_probs_, dirty_links_;
   std::vector<int32_t> stale_;  // scratch of refresh_consistency
+  // Scratch of integrate(): per row the fuse target (or -1) and its d2.
+  std::vector<int32_t> target_;
+  std::vector<float> target_d2_;
+  // The points appended by the current integrate() call, hashed by cells of side
+  // > 2 * merge_radius (resolve_within_call): bucket heads, chain links, coordinates.
+  static constexpr int kCallBuckets = 4096;
+  std::vector<int32_t> call_head_, call_next_;
+  std::vector<float> call_xyz_;
+  std::vector<int32_t> call_touched_;
+  double call_cell_;
 };
 
 }  // namespace navfusion
