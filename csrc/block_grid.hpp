@@ -98,6 +98,58 @@ class BlockGrid {
     visit(px, py, pz, r, limit, per_chunk);
   }
 
+  // Calls fn(chunk) for every chunk of the blocks that intersect the ball of radius r around
+  // p, in no particular order (fn sees whole chunks, unused slots at +inf). Each brick is
+  // looked up once and the per-axis gaps are computed once, so the cost per block is a slot
+  // read and a gap sum.
+  template <class Fn>
+  void for_each_chunk_in_radius(float px, float py, float pz, double r, Fn&& fn) const {
+    constexpr int kMaxSpan = 8;
+    const double re = r + kEps, r2 = re * re;
+    const double p[3] = {px, py, pz};
+    int64_t lo[3], hi[3];
+    double g2[3][kMaxSpan];
+    for (int a = 0; a < 3; ++a) {
+      lo[a] = block_of(p[a] - re);
+      hi[a] = block_of(p[a] + re);
+      if (hi[a] - lo[a] >= kMaxSpan) {  // a radius of many blocks: the general walk
+        auto limit = [r2] { return r2; };
+        visit(px, py, pz, r, limit, fn);
+        return;
+      }
+      for (int64_t k = lo[a]; k <= hi[a]; ++k) {
+        const double g = axis_gap(p[a], k);
+        g2[a][k - lo[a]] = g * g;
+      }
+    }
+    const int m = kBrickSide - 1;
+    for (int64_t kx = lo[0] >> kBrickBits; kx <= hi[0] >> kBrickBits; ++kx) {
+      const int64_t x0 = std::max(lo[0], kx << kBrickBits), x1 = std::min(hi[0], (kx << kBrickBits) + m);
+      for (int64_t ky = lo[1] >> kBrickBits; ky <= hi[1] >> kBrickBits; ++ky) {
+        const int64_t y0 = std::max(lo[1], ky << kBrickBits), y1 = std::min(hi[1], (ky << kBrickBits) + m);
+        for (int64_t kz = lo[2] >> kBrickBits; kz <= hi[2] >> kBrickBits; ++kz) {
+          const int64_t z0 = std::max(lo[2], kz << kBrickBits), z1 = std::min(hi[2], (kz << kBrickBits) + m);
+          const int32_t brick = find_brick(pack(kx, ky, kz));
+          if (brick < 0) continue;
+          const int32_t* slots = bricks_.row(brick);
+          for (int64_t bx = x0; bx <= x1; ++bx) {
+            const double gx2 = g2[0][bx - lo[0]];
+            if (gx2 > r2) continue;
+            for (int64_t by = y0; by <= y1; ++by) {
+              const double gxy2 = gx2 + g2[1][by - lo[1]];
+              if (gxy2 > r2) continue;
+              const int32_t* col = slots + local_index(bx, by, 0);
+              for (int64_t bz = z0; bz <= z1; ++bz) {
+                if (gxy2 + g2[2][bz - lo[2]] > r2) continue;
+                scan_chain(col[int(bz) & m], fn);
+              }
+            }
+          }
+        }
+      }
+    }
+  }
+
   // Calls fn(chunk) for the chunks of the point's own block first, then of the other blocks
   // within r whose gap to p is within sqrt(limit2()) — for nearest-neighbour queries whose
   // bound shrinks as they go. fn sees whole chunks (unused slots at +inf).

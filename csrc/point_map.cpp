@@ -464,26 +464,36 @@ void PointMap::link_new_points(int32_t first, int32_t end) {
     float own_d2[kOctants];
     std::fill(own, own + kOctants, -1);
     std::fill(own_d2, own_d2 + kOctants, std::numeric_limits<float>::infinity());
-    grid_.for_each_in_radius(px, py, pz, cfg_.link_radius_max, [&](int32_t j, float qx, float qy, float qz) {
-      if (j == i) return;
-      const float d2 = dist2(px, py, pz, qx, qy, qz);
-      if (d2 < link_lo2_ || d2 > link_hi2_) return;
-      const int o = octant(px, py, pz, qx, qy, qz);
-      if (d2 < own_d2[o] || (d2 == own_d2[o] && j < own[o])) {
-        own_d2[o] = d2;
-        own[o] = j;
+    // Per chunk: the distances of its slots first (unused slots are at +inf, out of range),
+    // then only the points in the link range, one by one.
+    grid_.for_each_chunk_in_radius(px, py, pz, cfg_.link_radius_max, [&](const Chunk& ch) {
+      float d2s[Chunk::kCapacity];
+      unsigned in_range = 0;
+      for (int s = 0; s < Chunk::kCapacity; ++s) {
+        d2s[s] = dist2(px, py, pz, ch.x[s], ch.y[s], ch.z[s]);
+        in_range |= unsigned((d2s[s] >= link_lo2_) & (d2s[s] <= link_hi2_) & (ch.id[s] != i)) << s;
       }
-      if (j >= first) return;
-      // Is i nearer to the old point j than j's link in i's octant (ties: lower index)?
-      const int oj = octant(qx, qy, qz, px, py, pz);
-      int32_t& cur = links_.row(j)[oj];
-      if (cur >= 0) {
-        const float* pk = xyz_.row(cur);
-        const float cur_d2 = dist2(qx, qy, qz, pk[0], pk[1], pk[2]);
-        if (d2 > cur_d2 || (d2 == cur_d2 && !(i < cur))) return;
+      for (; in_range; in_range &= in_range - 1) {
+        const int s = __builtin_ctz(in_range);
+        const int32_t j = ch.id[s];
+        const float d2 = d2s[s], qx = ch.x[s], qy = ch.y[s], qz = ch.z[s];
+        const int o = octant(px, py, pz, qx, qy, qz);
+        if (d2 < own_d2[o] || (d2 == own_d2[o] && j < own[o])) {
+          own_d2[o] = d2;
+          own[o] = j;
+        }
+        if (j >= first) continue;
+        // Is i nearer to the old point j than j's link in i's octant (ties: lower index)?
+        const int oj = octant(qx, qy, qz, px, py, pz);
+        int32_t& cur = links_.row(j)[oj];
+        if (cur >= 0) {
+          const float* pk = xyz_.row(cur);
+          const float cur_d2 = dist2(qx, qy, qz, pk[0], pk[1], pk[2]);
+          if (d2 > cur_d2 || (d2 == cur_d2 && !(i < cur))) continue;
+        }
+        cur = i;
+        mark_links_dirty(j);
       }
-      cur = i;
-      mark_links_dirty(j);
     });
     std::copy(own, own + kOctants, links_.row(i));
   }
