@@ -20,18 +20,30 @@ inline int octant(float ax, float ay, float az, float bx, float by, float bz) {
   return (bx >= ax) << 2 | (by >= ay) << 1 | int(bz >= az);
 }
 
-// Sum of f(0) + ... + f(n - 1) in 4 independent lanes (one SSE register): no serial dependency chain, so the
-// compiler vectorises it (the order of a float sum is immaterial here: values are compared
-// with tolerances, never bit for bit).
+// Sum of f(0) + ... + f(n - 1) in 8 independent lanes (two SSE registers, or one AVX
+// register in the AVX2 clones below): no serial dependency chain, so the compiler vectorises
+// it (the order of a float sum is immaterial here: values are compared with tolerances, never
+// bit for bit).
 template <class F>
 inline float lane_sum(int n, F&& f) {
-  float a[4] = {0, 0, 0, 0};
+  float a[8] = {0, 0, 0, 0, 0, 0, 0, 0};
   int k = 0;
-  for (; k + 4 <= n; k += 4)
-    for (int l = 0; l < 4; ++l) a[l] += f(k + l);
-  for (; k < n; ++k) a[0] += f(k);
-  return (a[0] + a[1]) + (a[2] + a[3]);
+  for (; k + 8 <= n; k += 8)
+    for (int l = 0; l < 8; ++l) a[l] += f(k + l);
+  for (int l = 0; k < n; ++k, ++l) a[l] += f(k);
+  return ((a[0] + a[4]) + (a[1] + a[5])) + ((a[2] + a[6]) + (a[3] + a[7]));
 }
+
+// The vectorised loops of the consistency refresh are compiled twice, for baseline x86-64
+// (SSE2, what wheels target) and for AVX2, and the loader picks one at run time (GCC
+// target_clones, an ifunc). Neither clone enables FMA, so results only differ in summation
+// order. Elsewhere the attribute is empty.
+#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && !defined(__AVX2__) && \
+    !defined(__SANITIZE_ADDRESS__)
+#define NF_CLONES __attribute__((target_clones("avx2", "default")))
+#else
+#define NF_CLONES
+#endif
 
 // Natural log of a positive normal float, |error| < 2e-6 (float rounding of the exponent
 // term dominates): log(m 2^e) = e ln 2 + 2 atanh(s), s = (m - 1) / (m + 1), m in [1, 2).
@@ -49,8 +61,65 @@ inline float fast_log(float x) {
   return e * 0.693147180559945f + series;
 }
 
-void log_row(const float* __restrict p, float* __restrict lp, int M) {
-  for (int k = 0; k < M; ++k) lp[k] = fast_log(p[k] + PointMap::kLogEps);
+// logp row = log(probs row + 1e-6) for the points idx[0..n).
+NF_CLONES void log_rows(const RowStore<float>& probs, RowStore<float>& logp, const int32_t* idx, size_t n, int M) {
+  constexpr size_t kAhead = 4;  // the rows are scattered: request them early
+  for (size_t s = 0; s < n; ++s) {
+    if (s + kAhead < n) {
+      const float* a = probs.row(idx[s + kAhead]);
+      __builtin_prefetch(a);
+      __builtin_prefetch(a + M - 1);
+      float* b = logp.row(idx[s + kAhead]);
+      __builtin_prefetch(b, 1);
+      __builtin_prefetch(b + M - 1, 1);
+    }
+    const float* __restrict p = probs.row(idx[s]);
+    float* __restrict lp = logp.row(idx[s]);
+    for (int k = 0; k < M; ++k) lp[k] = fast_log(p[k] + PointMap::kLogEps);
+  }
+}
+
+// out[i] = max over the links j of i of KL(p_i || p_j) (0 without links) for i in idx[0..n).
+NF_CLONES void kl_rows(const RowStore<float>& probs, const RowStore<float>& logp, const RowStore<int32_t>& links,
+                       const int32_t* idx, size_t n, int M, RowStore<float>& out) {
+  // The rows are scattered in memory, so they are requested early, in two stages: the point's
+  // own rows (links, probs, log-probs) kFar places ahead, the log-prob rows of its links
+  // kNear places ahead (its link row has arrived by then). A row of M floats is not aligned
+  // to a cache line: both ends are requested.
+  constexpr size_t kFar = 8, kNear = 4;
+  auto both_ends = [M](const float* row) {
+    __builtin_prefetch(row);
+    __builtin_prefetch(row + M - 1);
+  };
+  for (size_t s = 0; s < n; ++s) {
+    if (s + kFar < n) {
+      const int32_t a = idx[s + kFar];
+      __builtin_prefetch(links.row(a));
+      both_ends(probs.row(a));
+      both_ends(logp.row(a));
+    }
+    if (s + kNear < n) {
+      const int32_t* la = links.row(idx[s + kNear]);
+      for (int o = 0; o < PointMap::kOctants; ++o)
+        if (la[o] >= 0) both_ends(logp.row(la[o]));
+    }
+    const int32_t i = idx[s];
+    const float* p = probs.row(i);
+    const float* lp = logp.row(i);
+    const float self = lane_sum(M, [p, lp](int k) { return p[k] * lp[k]; });
+    float best = 0.0f;
+    bool any = false;
+    const int32_t* L = links.row(i);
+    for (int o = 0; o < PointMap::kOctants; ++o) {
+      const int32_t j = L[o];
+      if (j < 0) continue;
+      const float* lq = logp.row(j);
+      const float kl = self - lane_sum(M, [p, lq](int k) { return p[k] * lq[k]; });
+      if (!any || kl > best) best = kl;
+      any = true;
+    }
+    out[i] = best;
+  }
 }
 
 inline float square32(double r) {
@@ -499,38 +568,36 @@ void PointMap::link_new_points(int32_t first, int32_t end) {
   }
 }
 
-float PointMap::kl_max(int64_t i) const {
-  const float* p = probs_.row(i);
-  const float* lp = logp_.row(i);
-  const float self = lane_sum(M_, [p, lp](int k) { return p[k] * lp[k]; });
-  float best = 0.0f;
-  bool any = false;
-  const int32_t* L = links_.row(i);
-  for (int o = 0; o < kOctants; ++o) {
-    const int32_t j = L[o];
-    if (j < 0) continue;
-    const float* lq = logp_.row(j);
-    const float kl = self - lane_sum(M_, [p, lq](int k) { return p[k] * lq[k]; });
-    if (!any || kl > best) best = kl;
-    any = true;
-  }
-  return best;
-}
-
+#ifdef NF_PROFILE
+}  // namespace navfusion
+#include <chrono>
+#include <cstdio>
+namespace navfusion {
+static double g_t[4]; static long g_n[4];
+static double nowt() { return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count(); }
+struct ProfPrint { ~ProfPrint() { fprintf(stderr, "refreshes %ld: log %.3f ms (%ld rows) scan %.3f ms kl %.3f ms (%ld stale) per refresh\n", g_n[0], g_t[0]/g_n[0]*1e3, g_n[1]/g_n[0], g_t[1]/g_n[0]*1e3, g_t[2]/g_n[0]*1e3, g_n[2]/g_n[0]); } } g_pp;
+#define PROF(k) do { double t_ = nowt(); g_t[k] += t_ - t_last; t_last = t_; } while (0)
+#else
+#define PROF(k) do {} while (0)
+#endif
 void PointMap::refresh_consistency() {
   if (!consistency_dirty()) return;
-  for (int32_t i : dirty_probs_) log_row(probs_.row(i), logp_.row(i), M_);
+#ifdef NF_PROFILE
+  double t_last = nowt(); g_n[0]++; g_n[1] += dirty_probs_.size();
+#endif
+  log_rows(probs_, logp_, dirty_probs_.data(), dirty_probs_.size(), M_);
+  PROF(0);
   const int64_t P = size();
   // A point's KL is stale if its probabilities or links changed, or if the probabilities of a
   // point it links to changed. Links are not symmetric, so the last case needs a scan of all
-  // links against a bitmap of the changed points (P / 8 bytes: stays in cache). The scan is
-  // branch-free: a missing link (-1) reads bit P, which is never set.
-  // changed[j + 1] = 1 for a point j whose probabilities changed; changed[0] (no link, -1)
+  // links against a map of the changed points: changed[j + 1] = 1 for a point j whose probabilities changed; changed[0] (no link, -1)
   // stays 0. One byte per point (P bytes stay in L2) and no shifts: a plain load per link.
-  std::vector<uint8_t> changed(size_t(P) + 1, 0);
-  for (int32_t i : dirty_probs_) changed[size_t(i) + 1] = 1;
-  const uint8_t* C = changed.data() + 1;
-  stale_.clear();
+  changed_.assign(size_t(P) + 1, 0);
+  for (int32_t i : dirty_probs_) changed_[size_t(i) + 1] = 1;
+  const uint8_t* C = changed_.data() + 1;
+  if (stale_.size() < size_t(P) + 1) stale_.resize(size_t(P) + 1);
+  int32_t* out = stale_.data();
+  size_t count = 0;
   for (int64_t base = 0; base < P; base += RowStore<int32_t>::kRows) {
     const int32_t* L = links_.row(base);
     const uint8_t* F = &flags_[base];
@@ -539,20 +606,17 @@ void PointMap::refresh_consistency() {
       const int32_t* l = L + r * kOctants;
       const unsigned stale = F[r] | C[l[0]] | C[l[1]] | C[l[2]] | C[l[3]] | C[l[4]] | C[l[5]] |
                              C[l[6]] | C[l[7]];
-      if (stale) stale_.push_back(int32_t(base + r));
+      // Branch-free append (about one point in seven is stale: a branch would mispredict).
+      out[count] = int32_t(base + r);
+      count += stale != 0;
     }
   }
-  // KL of the stale points; the log-prob rows of the links of a point a few places ahead are
-  // requested early because they are scattered in memory.
-  constexpr size_t kAhead = 4;
-  for (size_t s = 0; s < stale_.size(); ++s) {
-    if (s + kAhead < stale_.size()) {
-      const int32_t* la = links_.row(stale_[s + kAhead]);
-      for (int o = 0; o < kOctants; ++o)
-        if (la[o] >= 0) __builtin_prefetch(logp_.row(la[o]));
-    }
-    consistency_[stale_[s]] = kl_max(stale_[s]);
-  }
+  PROF(1);
+  kl_rows(probs_, logp_, links_, stale_.data(), count, M_, consistency_);
+  PROF(2);
+#ifdef NF_PROFILE
+  g_n[2] += count;
+#endif
   for (int32_t i : dirty_probs_) flags_[i] = 0;
   for (int32_t i : dirty_links_) flags_[i] = 0;
   dirty_probs_.clear();

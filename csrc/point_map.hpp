@@ -113,7 +113,6 @@ class PointMap {
   int32_t append(float px, float py, float pz, const float* p_normalised);
   void link_new_points(int32_t first, int32_t end);
   void mark_links_dirty(int32_t i);
-  float kl_max(int64_t i) const;
 
   PointMapConfig cfg_;
   int M_;
@@ -126,7 +125,8 @@ class PointMap {
   RowStore<float> consistency_;  // valid unless dirty
   RowStore<uint8_t> flags_;      // bit 0: probs changed, bit 1: links changed
   std::vector<int32_t> dirty_probs_, dirty_links_;
-  std::vector<int32_t> stale_;  // scratch of refresh_consistency
+  std::vector<int32_t> stale_;    // scratch of refresh_consistency
+  std::vector<uint8_t> changed_;  // scratch of refresh_consistency
   // Scratch of integrate(): per row the fuse target (or -1) and its d2.
   std::vector<int32_t> target_;
   std::vector<float> target_d2_;
