@@ -99,9 +99,10 @@ class BlockGrid {
   }
 
   // Calls fn(chunk) for every chunk of the blocks that intersect the ball of radius r around
-  // p, in no particular order (fn sees whole chunks, unused slots at +inf). Each brick is
-  // looked up once and the per-axis gaps are computed once, so the cost per block is a slot
-  // read and a gap sum.
+  // p, in no particular order (fn sees whole chunks, unused slots at +inf). Two passes: the
+  // head chunks of the blocks are gathered first without branching on the (unpredictable)
+  // sphere test or emptiness, then the chunks are scanned with their lines requested a few
+  // chunks ahead. Each brick is looked up once and the per-axis gaps are computed once.
   template <class Fn>
   void for_each_chunk_in_radius(float px, float py, float pz, double r, Fn&& fn) const {
     constexpr int kMaxSpan = 8;
@@ -123,6 +124,10 @@ class BlockGrid {
       }
     }
     const int m = kBrickSide - 1;
+    // At most kMaxSpan^3 heads; chains longer than one chunk are appended as they are met.
+    constexpr int kMaxHeads = kMaxSpan * kMaxSpan * kMaxSpan;
+    int32_t heads[kMaxHeads + 64];
+    int n = 0;
     for (int64_t kx = lo[0] >> kBrickBits; kx <= hi[0] >> kBrickBits; ++kx) {
       const int64_t x0 = std::max(lo[0], kx << kBrickBits), x1 = std::min(hi[0], (kx << kBrickBits) + m);
       for (int64_t ky = lo[1] >> kBrickBits; ky <= hi[1] >> kBrickBits; ++ky) {
@@ -140,11 +145,26 @@ class BlockGrid {
               if (gxy2 > r2) continue;
               const int32_t* col = slots + local_index(bx, by, 0);
               for (int64_t bz = z0; bz <= z1; ++bz) {
-                if (gxy2 + g2[2][bz - lo[2]] > r2) continue;
-                scan_chain(col[int(bz) & m], fn);
+                const int32_t h = col[int(bz) & m];
+                heads[n] = h;
+                n += (h >= 0) & (gxy2 + g2[2][bz - lo[2]] <= r2);
               }
             }
           }
+        }
+      }
+    }
+    constexpr int kAhead = 4;
+    for (int k = 0; k < std::min(n, kAhead); ++k) __builtin_prefetch(&chunks_[heads[k]]);
+    for (int k = 0; k < n; ++k) {
+      if (k + kAhead < n) __builtin_prefetch(&chunks_[heads[k + kAhead]]);
+      const Chunk& ch = chunks_[heads[k]];
+      fn(ch);
+      if (ch.next >= 0) {
+        if (n < kMaxHeads + 64) {
+          heads[n++] = ch.next;
+        } else {
+          scan_chain(ch.next, fn);  // a pathological pile of chunks: walk it in place
         }
       }
     }

@@ -533,8 +533,10 @@ void PointMap::link_new_points(int32_t first, int32_t end) {
     float own_d2[kOctants];
     std::fill(own, own + kOctants, -1);
     std::fill(own_d2, own_d2 + kOctants, std::numeric_limits<float>::infinity());
-    // Per chunk: the distances of its slots first (unused slots are at +inf, out of range),
-    // then only the points in the link range, one by one.
+    // Stages, so that the scattered reads of many neighbours are in flight together:
+    // 1. the points in the link range, from the chunks (distances of a chunk's slots first;
+    //    unused slots are at +inf, out of range);
+    cand_.clear();
     grid_.for_each_chunk_in_radius(px, py, pz, cfg_.link_radius_max, [&](const Chunk& ch) {
       float d2s[Chunk::kCapacity];
       unsigned in_range = 0;
@@ -544,26 +546,36 @@ void PointMap::link_new_points(int32_t first, int32_t end) {
       }
       for (; in_range; in_range &= in_range - 1) {
         const int s = __builtin_ctz(in_range);
-        const int32_t j = ch.id[s];
-        const float d2 = d2s[s], qx = ch.x[s], qy = ch.y[s], qz = ch.z[s];
-        const int o = octant(px, py, pz, qx, qy, qz);
-        if (d2 < own_d2[o] || (d2 == own_d2[o] && j < own[o])) {
-          own_d2[o] = d2;
-          own[o] = j;
-        }
-        if (j >= first) continue;
-        // Is i nearer to the old point j than j's link in i's octant (ties: lower index)?
-        const int oj = octant(qx, qy, qz, px, py, pz);
-        int32_t& cur = links_.row(j)[oj];
-        if (cur >= 0) {
-          const float* pk = xyz_.row(cur);
-          const float cur_d2 = dist2(qx, qy, qz, pk[0], pk[1], pk[2]);
-          if (d2 > cur_d2 || (d2 == cur_d2 && !(i < cur))) continue;
-        }
-        cur = i;
-        mark_links_dirty(j);
+        const float qx = ch.x[s], qy = ch.y[s], qz = ch.z[s];
+        cand_.push_back({ch.id[s], d2s[s], qx, qy, qz, octant(px, py, pz, qx, qy, qz),
+                         octant(qx, qy, qz, px, py, pz), -1});
       }
     });
+    // 2. i's own links; the link rows of the old neighbours are requested;
+    for (const Candidate& c : cand_) {
+      if (c.d2 < own_d2[c.o] || (c.d2 == own_d2[c.o] && c.j < own[c.o])) {
+        own_d2[c.o] = c.d2;
+        own[c.o] = c.j;
+      }
+      if (c.j < first) __builtin_prefetch(links_.row(c.j) + c.oj);
+    }
+    // 3. each old neighbour's link in i's octant, whose position is requested;
+    for (Candidate& c : cand_) {
+      if (c.j >= first) continue;
+      c.cur = links_.row(c.j)[c.oj];
+      if (c.cur >= 0) __builtin_prefetch(xyz_.row(c.cur));
+    }
+    // 4. is i nearer to the old neighbour j than that link (ties: the lower index)?
+    for (const Candidate& c : cand_) {
+      if (c.j >= first) continue;
+      if (c.cur >= 0) {
+        const float* pk = xyz_.row(c.cur);
+        const float cur_d2 = dist2(c.qx, c.qy, c.qz, pk[0], pk[1], pk[2]);
+        if (c.d2 > cur_d2 || (c.d2 == cur_d2 && !(i < c.cur))) continue;
+      }
+      links_.row(c.j)[c.oj] = i;
+      mark_links_dirty(c.j);
+    }
     std::copy(own, own + kOctants, links_.row(i));
   }
 }

@@ -127,6 +127,14 @@ class PointMap {
   std::vector<int32_t> dirty_probs_, dirty_links_;
   std::vector<int32_t> stale_;    // scratch of refresh_consistency
   std::vector<uint8_t> changed_;  // scratch of refresh_consistency
+  // Scratch of link_new_points(): the neighbours of one new point in its link range.
+  struct Candidate {
+    int32_t j;
+    float d2, qx, qy, qz;
+    int o, oj;    // octant of j seen from the new point, and of the new point seen from j
+    int32_t cur;  // j's link in octant oj
+  };
+  std::vector<Candidate> cand_;
   // Scratch of integrate(): per row the fuse target (or -1) and its d2.
   std::vector<int32_t> target_;
   std::vector<float> target_d2_;
