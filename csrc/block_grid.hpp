@@ -8,8 +8,8 @@
 // one line per few points without touching the global point arrays. (With 10 cm blocks and a
 // 4 cm merge radius a block on a surface holds 2-4 points, so bigger chunks waste memory.)
 //
-// Guarantees: `for_each_in_radius` visits every stored point q with |q - p| <= r (a
-// conservative superset; callers test the exact distance). Insertion is O(1) amortised; no
+// Guarantees: the queries visit every stored point q with |q - p| <= r (a conservative
+// superset; callers test the exact distance). Insertion is O(1) amortised; no
 // point ever moves. Not thread-safe for concurrent mutation.
 #pragma once
 
@@ -48,6 +48,7 @@ class BlockGrid {
       : block_size_(block_size), inv_block_(1.0 / block_size), bricks_(kBrickBlocks), chunks_(1) {
     table_keys_.assign(kInitialTable, kEmptyKey);
     table_vals_.assign(kInitialTable, -1);
+    add_empty_chunk();
   }
 
   double block_size() const { return block_size_; }
@@ -67,15 +68,8 @@ class BlockGrid {
     int32_t& head = bricks_.row(brick)[local_index(bx, by, bz)];
     if (head < 0 || chunks_[head].count == Chunk::kCapacity) {
       // A full (or missing) head chunk gets a fresh chunk in front of it.
-      const int32_t c = static_cast<int32_t>(chunks_.size());
-      Chunk& fresh = *chunks_.push_row();
-      const float inf = std::numeric_limits<float>::infinity();
-      std::fill(fresh.x, fresh.x + Chunk::kCapacity, inf);
-      std::fill(fresh.y, fresh.y + Chunk::kCapacity, inf);
-      std::fill(fresh.z, fresh.z + Chunk::kCapacity, inf);
-      std::fill(fresh.id, fresh.id + Chunk::kCapacity, -1);
-      fresh.count = 0;
-      fresh.next = head;
+      const int32_t c = add_empty_chunk();
+      chunks_[c].next = head;
       head = c;
     }
     Chunk& ch = chunks_[head];
@@ -84,18 +78,6 @@ class BlockGrid {
     ch.y[s] = y;
     ch.z[s] = z;
     ch.id[s] = id;
-  }
-
-  // Calls fn(id, x, y, z) for every stored point in the blocks that intersect the ball of
-  // radius r around p (a superset of the points within r).
-  template <class Fn>
-  void for_each_in_radius(float px, float py, float pz, double r, Fn&& fn) const {
-    const double r2 = (r + kEps) * (r + kEps);
-    auto limit = [r2] { return r2; };
-    auto per_chunk = [&fn](const Chunk& ch) {
-      for (int s = 0; s < ch.count; ++s) fn(ch.id[s], ch.x[s], ch.y[s], ch.z[s]);
-    };
-    visit(px, py, pz, r, limit, per_chunk);
   }
 
   // Calls fn(chunk) for every chunk of the blocks that intersect the ball of radius r around
@@ -155,10 +137,10 @@ class BlockGrid {
       }
     }
     constexpr int kAhead = 4;
-    for (int k = 0; k < std::min(n, kAhead); ++k) __builtin_prefetch(&chunks_[heads[k]]);
+    for (int k = 0; k < std::min(n, kAhead); ++k) __builtin_prefetch(&chunks_.item(heads[k]));
     for (int k = 0; k < n; ++k) {
-      if (k + kAhead < n) __builtin_prefetch(&chunks_[heads[k + kAhead]]);
-      const Chunk& ch = chunks_[heads[k]];
+      if (k + kAhead < n) __builtin_prefetch(&chunks_.item(heads[k + kAhead]));
+      const Chunk& ch = chunks_.item(heads[k]);
       fn(ch);
       if (ch.next >= 0) {
         if (n < kMaxHeads + 64) {
@@ -207,71 +189,60 @@ class BlockGrid {
     }
   }
 
-  // Cache hints for a coming query around p: stage 0 fetches the own block's slot, stage 1
-  // (issued later, when the slot has arrived) its head chunk. Changes nothing.
-  void prefetch(float px, float py, float pz, int stage) const {
-    const int64_t bx = block_of(px), by = block_of(py), bz = block_of(pz);
-    const int32_t brick = find_brick(pack(bx >> kBrickBits, by >> kBrickBits, bz >> kBrickBits));
-    if (brick < 0) return;
-    const int32_t* slot = bricks_.row(brick) + local_index(bx, by, bz);
-    if (stage == 0) {
-      __builtin_prefetch(slot);
-    } else if (*slot >= 0) {
-      __builtin_prefetch(&chunks_[*slot]);
-    }
-  }
-
   // --- Batched nearest-first queries (PointMap::integrate's first phase) -------------------
   // A query is split into steps so that many queries can have their memory reads in flight at
-  // once: candidates() lists the block slots to read, the caller prefetches them, reads the
+  // once: candidates8() lists the block slots to read, the caller prefetches them, reads the
   // head chunk indices, prefetches those chunks, and only then scans them.
 
   // True when a ball of radius r reaches at most one neighbour block per axis (r < block / 2),
-  // which candidates() needs.
+  // which candidates8() needs.
   bool small_radius(double r) const { return 2.0 * (r + kEps) < block_size_; }
 
-  // The block slots that may hold a point within r of p (r must be small_radius): the own
-  // block first, then up to 7 neighbours with their (shrunk) squared gap to p; a block whose
-  // brick does not exist is left out. Returns the count (<= 8). Same candidates, in the same
-  // order, as for_each_chunk_nearest_first.
-  int candidates(float px, float py, float pz, double r, const int32_t** slots, double* gap2) const {
-    const double p[3] = {px, py, pz};
-    int64_t k[3], step[3];
+  // The empty chunk that stands in for a missing block.
+  static constexpr int32_t kNoChunk = 0;
+
+  // The block slots that may hold a point within r of p (r must be small_radius): always 8
+  // slot pointers (the own block, then the 7 neighbours on the near side), where a neighbour
+  // beyond r or in a missing brick points to a slot holding -1. Fewer mispredicted branches
+  // than skipping them; scanning an extra block is harmless (callers test exact distances).
+  void candidates8(float px, float py, float pz, double r, const int32_t** slots) const {
+    static const int32_t kNone = -1;
+    int64_t k[3];
+    int step[3];
     double g2a[3];
+    bool cross[3];
+    const double p[3] = {px, py, pz};
     for (int a = 0; a < 3; ++a) {
       k[a] = block_of(p[a]);
       const double lo = p[a] - double(k[a]) * block_size_, hi = block_size_ - lo;
-      step[a] = lo < hi ? -1 : 1;
-      const double g = (lo < hi ? lo : hi) - kEps;
+      const bool down = lo < hi;
+      step[a] = down ? -1 : 1;
+      const double g = (down ? lo : hi) - kEps;
       g2a[a] = g > 0.0 ? g * g : 0.0;
+      const int local = int(k[a]) & (kBrickSide - 1);
+      cross[a] = down ? local == 0 : local == kBrickSide - 1;
     }
     const double r2 = (r + kEps) * (r + kEps);
-    const int64_t own_key = pack(k[0] >> kBrickBits, k[1] >> kBrickBits, k[2] >> kBrickBits);
-    const int32_t own_brick = find_brick(own_key);
-    int count = 0;
-    if (own_brick >= 0) {
-      slots[0] = bricks_.row(own_brick) + local_index(k[0], k[1], k[2]);
-      gap2[0] = 0.0;
-      count = 1;
+    const int32_t own_brick = find_brick(pack(k[0] >> kBrickBits, k[1] >> kBrickBits, k[2] >> kBrickBits));
+    const int lx = int(k[0]) & (kBrickSide - 1), ly = int(k[1]) & (kBrickSide - 1), lz = int(k[2]) & (kBrickSide - 1);
+    const double gx = g2a[0], gy = g2a[1], gz = g2a[2];
+    const double g2m[8] = {0.0, gz, gy, gy + gz, gx, gx + gz, gx + gy, gx + gy + gz};
+    const bool any_cross = cross[0] | cross[1] | cross[2];
+#pragma GCC unroll 8
+    for (int m = 0; m < 8; ++m) {
+      const int dx = (m & 4) ? step[0] : 0, dy = (m & 2) ? step[1] : 0, dz = (m & 1) ? step[2] : 0;
+      int32_t brick = own_brick;
+      if (any_cross && (((m & 4) && cross[0]) | ((m & 2) && cross[1]) | ((m & 1) && cross[2])))
+        brick = find_brick(pack((k[0] + dx) >> kBrickBits, (k[1] + dy) >> kBrickBits, (k[2] + dz) >> kBrickBits));
+      const int local = (((lx + dx) & (kBrickSide - 1)) << (2 * kBrickBits)) |
+                        (((ly + dy) & (kBrickSide - 1)) << kBrickBits) | ((lz + dz) & (kBrickSide - 1));
+      const bool use = (brick >= 0) & (g2m[m] <= r2);
+      slots[m] = use ? bricks_.row(brick < 0 ? 0 : brick) + local : &kNone;
     }
-    static constexpr int kOrder[7] = {4, 2, 1, 6, 5, 3, 7};  // single axes, pairs, the corner
-    for (int m : kOrder) {
-      const double g2 = ((m & 4) ? g2a[0] : 0.0) + ((m & 2) ? g2a[1] : 0.0) + ((m & 1) ? g2a[2] : 0.0);
-      if (g2 > r2) continue;
-      const int64_t bx = k[0] + ((m & 4) ? step[0] : 0), by = k[1] + ((m & 2) ? step[1] : 0),
-                    bz = k[2] + ((m & 1) ? step[2] : 0);
-      const int64_t key = pack(bx >> kBrickBits, by >> kBrickBits, bz >> kBrickBits);
-      const int32_t brick = key == own_key ? own_brick : find_brick(key);
-      if (brick < 0) continue;
-      slots[count] = bricks_.row(brick) + local_index(bx, by, bz);
-      gap2[count] = g2;
-      ++count;
-    }
-    return count;
   }
 
-  const Chunk& chunk(int32_t c) const { return chunks_[c]; }
-  void prefetch_chunk(int32_t c) const { __builtin_prefetch(&chunks_[c]); }
+  const Chunk& chunk(int32_t c) const { return chunks_.item(c); }
+  void prefetch_chunk(int32_t c) const { __builtin_prefetch(&chunks_.item(c)); }
 
   size_t nbytes() const {
     return bricks_.nbytes() + chunks_.nbytes() + table_keys_.capacity() * sizeof(int64_t) +
@@ -281,6 +252,7 @@ class BlockGrid {
   void clear() {
     bricks_.clear();
     chunks_.clear();
+    add_empty_chunk();
     table_keys_.assign(kInitialTable, kEmptyKey);
     table_vals_.assign(kInitialTable, -1);
   }
@@ -289,6 +261,21 @@ class BlockGrid {
   static constexpr size_t kInitialTable = 64;
   static constexpr int64_t kEmptyKey = -1;
   static constexpr double kEps = 1e-6;  // metres; guards block bounds against rounding
+
+  // Appends a chunk with no points (all slots at +inf) and returns its index. Chunk 0 is such
+  // a chunk forever, in no block: queries read it in place of a missing block (kNoChunk).
+  int32_t add_empty_chunk() {
+    const int32_t c = static_cast<int32_t>(chunks_.size());
+    Chunk& fresh = *chunks_.push_row();
+    const float inf = std::numeric_limits<float>::infinity();
+    std::fill(fresh.x, fresh.x + Chunk::kCapacity, inf);
+    std::fill(fresh.y, fresh.y + Chunk::kCapacity, inf);
+    std::fill(fresh.z, fresh.z + Chunk::kCapacity, inf);
+    std::fill(fresh.id, fresh.id + Chunk::kCapacity, -1);
+    fresh.count = 0;
+    fresh.next = -1;
+    return c;
+  }
 
   // Head chunk of a block, -1 if the block holds nothing.
   int32_t head_of(int64_t bx, int64_t by, int64_t bz) const {

@@ -26,6 +26,8 @@ class RowStore {
   const T* row(size_t i) const { return pages_[i >> kLogRows].get() + (i & kMask) * width_; }
   T& operator[](size_t i) { return *row(i); }
   const T& operator[](size_t i) const { return *row(i); }
+  // Row i of a store of width 1, without the multiplication by the (run-time) width.
+  const T& item(size_t i) const { return pages_[i >> kLogRows][i & kMask]; }
 
   // Appends one row (contents uninitialised) and returns it.
   T* push_row() {

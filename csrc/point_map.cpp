@@ -277,42 +277,49 @@ void PointMap::nearest_stored(const float* points, int64_t n, int32_t* best_out,
   constexpr int kBatch = 32;
   const int32_t* slots[kBatch][8];
   int32_t heads[kBatch][8];
-  double gap2[kBatch][8];
-  int count[kBatch];
   for (int64_t base = 0; base < n; base += kBatch) {
     const int m = int(std::min<int64_t>(kBatch, n - base));
     for (int b = 0; b < m; ++b) {
       const float* p = points + (base + b) * 3;
-      count[b] = grid_.candidates(p[0], p[1], p[2], r, slots[b], gap2[b]);
-      for (int c = 0; c < count[b]; ++c) __builtin_prefetch(slots[b][c]);
+      grid_.candidates8(p[0], p[1], p[2], r, slots[b]);
+      for (int c = 0; c < 8; ++c) __builtin_prefetch(slots[b][c]);
     }
     for (int b = 0; b < m; ++b)
-      for (int c = 0; c < count[b]; ++c) {
-        heads[b][c] = *slots[b][c];
-        if (heads[b][c] >= 0) grid_.prefetch_chunk(heads[b][c]);
+      for (int c = 0; c < 8; ++c) {
+        const int32_t h = *slots[b][c];
+        heads[b][c] = h < 0 ? BlockGrid::kNoChunk : h;
+        grid_.prefetch_chunk(heads[b][c]);
       }
     for (int b = 0; b < m; ++b) {
       const float* p = points + (base + b) * 3;
       const float px = p[0], py = p[1], pz = p[2];
-      int32_t best = -1;
-      float best_d2 = merge2_;  // strictly closer than the merge radius
-      for (int c = 0; c < count[b]; ++c) {
-        if (gap2[b][c] > double(best_d2)) continue;
-        for (int32_t h = heads[b][c]; h >= 0;) {
-          const Chunk& ch = grid_.chunk(h);
-          // Branch-free over the slots (unused ones are at +inf).
-          for (int s = 0; s < Chunk::kCapacity; ++s) {
-            const float d2 = dist2(px, py, pz, ch.x[s], ch.y[s], ch.z[s]);
-            const int32_t j = ch.id[s];
-            const bool better = (d2 < best_d2) | ((d2 == best_d2) & (best >= 0) & (j < best));
-            best_d2 = better ? d2 : best_d2;
-            best = better ? j : best;
-          }
-          h = ch.next;
+      // The minimum of (d2, index) as one 64-bit key: d2 >= 0, so its float bits order like
+      // the values, and the index breaks ties. Starting at (merge2, 0), a point at exactly
+      // merge2 never wins (strictly closer only); unused slots are at +inf.
+      auto key_of = [](float d2, int32_t j) {
+        uint32_t bits;
+        std::memcpy(&bits, &d2, sizeof bits);
+        return uint64_t(bits) << 32 | uint32_t(j);
+      };
+      const uint64_t none = key_of(merge2_, 0);
+      uint64_t best = none;
+      auto scan = [&](const Chunk& ch) {
+        for (int s = 0; s < Chunk::kCapacity; ++s) {
+          const uint64_t key = key_of(dist2(px, py, pz, ch.x[s], ch.y[s], ch.z[s]), ch.id[s]);
+          best = key < best ? key : best;
         }
-      }
-      best_out[base + b] = best;
-      d2_out[base + b] = best_d2;
+      };
+      // Every candidate's head chunk (the empty chunk for none), then the rare longer chains.
+#pragma GCC unroll 8
+      for (int c = 0; c < 8; ++c) scan(grid_.chunk(heads[b][c]));
+      for (int c = 0; c < 8; ++c)
+        for (int32_t h = grid_.chunk(heads[b][c]).next; h >= 0; h = grid_.chunk(h).next) scan(grid_.chunk(h));
+      const bool found = best != none;
+      const uint32_t bits = uint32_t(best >> 32);
+      float best_d2;
+      std::memcpy(&best_d2, &bits, sizeof best_d2);
+      best_out[base + b] = found ? int32_t(uint32_t(best)) : -1;
+      d2_out[base + b] = found ? best_d2 : merge2_;
     }
   }
 }
