@@ -5,6 +5,8 @@
 #include <cstring>
 #include <limits>
 
+#include <immintrin.h>  // AVX2, only in functions compiled for it and chosen at run time
+
 namespace navfusion {
 namespace {
 
@@ -121,6 +123,79 @@ NF_CLONES void kl_rows(const RowStore<float>& probs, const RowStore<float>& logp
     out[i] = best;
   }
 }
+
+#if defined(__x86_64__) && defined(__GNUC__)
+#define NF_HAVE_AVX2_KL 1
+// kl_rows for AVX2 machines, chosen at run time (the wheel's baseline is SSE2): the 8
+// neighbour dot products of a point are accumulated in 8 registers and reduced together with
+// a horizontal-add tree, and the row tail (M % 8 classes) is read with a masked load, so a
+// point costs about 3 loads and 3 multiply-adds per row instead of a scalar tail and a
+// reduction per link. Same sums up to the order of the additions.
+// 8 lanes of partial sums of a[k] * b[k], k < 8 * full + tail.
+__attribute__((target("avx2"))) inline __m256 dot8(const float* a, const float* b, int full, int tail, __m256i tmask) {
+  __m256 acc = _mm256_setzero_ps();
+  for (int k = 0; k < full; ++k)
+    acc = _mm256_add_ps(acc, _mm256_mul_ps(_mm256_loadu_ps(a + 8 * k), _mm256_loadu_ps(b + 8 * k)));
+  if (tail)
+    acc = _mm256_add_ps(acc, _mm256_mul_ps(_mm256_maskload_ps(a + 8 * full, tmask), _mm256_maskload_ps(b + 8 * full, tmask)));
+  return acc;
+}
+
+__attribute__((target("avx2"))) void kl_rows_avx2(const RowStore<float>& probs, const RowStore<float>& logp,
+                                                  const RowStore<int32_t>& links, const int32_t* idx, size_t n,
+                                                  int M, RowStore<float>& out) {
+  const int full = M / 8, tail = M % 8;
+  alignas(32) int32_t mask_bits[8];
+  for (int l = 0; l < 8; ++l) mask_bits[l] = l < tail ? -1 : 0;
+  const __m256i tmask = _mm256_load_si256(reinterpret_cast<const __m256i*>(mask_bits));
+  constexpr size_t kFar = 8, kNear = 4;
+  for (size_t s = 0; s < n; ++s) {
+    if (s + kFar < n) {
+      const int32_t a = idx[s + kFar];
+      __builtin_prefetch(links.row(a));
+      __builtin_prefetch(probs.row(a));
+      __builtin_prefetch(probs.row(a) + M - 1);
+      __builtin_prefetch(logp.row(a));
+      __builtin_prefetch(logp.row(a) + M - 1);
+    }
+    if (s + kNear < n) {
+      const int32_t* la = links.row(idx[s + kNear]);
+      for (int o = 0; o < PointMap::kOctants; ++o)
+        if (la[o] >= 0) {
+          __builtin_prefetch(logp.row(la[o]));
+          __builtin_prefetch(logp.row(la[o]) + M - 1);
+        }
+    }
+    const int32_t i = idx[s];
+    const float* p = probs.row(i);
+    const float* lp = logp.row(i);
+    const int32_t* L = links.row(i);
+    __m256 acc[PointMap::kOctants];
+    alignas(32) int32_t valid_bits[PointMap::kOctants];
+    for (int o = 0; o < PointMap::kOctants; ++o) {
+      const int32_t j = L[o];
+      valid_bits[o] = j >= 0 ? -1 : 0;
+      acc[o] = dot8(p, j >= 0 ? logp.row(j) : lp, full, tail, tmask);  // a missing link: masked out below
+    }
+    const __m256 self_v = dot8(p, lp, full, tail, tmask);
+    __m128 sh = _mm_add_ps(_mm256_castps256_ps128(self_v), _mm256_extractf128_ps(self_v, 1));
+    sh = _mm_add_ps(sh, _mm_movehl_ps(sh, sh));
+    sh = _mm_add_ss(sh, _mm_shuffle_ps(sh, sh, 1));
+    const float self = _mm_cvtss_f32(sh);
+    // sums[o] = total of acc[o]: hadd tree, then the two 128-bit halves added.
+    const __m256 t0 = _mm256_hadd_ps(_mm256_hadd_ps(acc[0], acc[1]), _mm256_hadd_ps(acc[2], acc[3]));
+    const __m256 t1 = _mm256_hadd_ps(_mm256_hadd_ps(acc[4], acc[5]), _mm256_hadd_ps(acc[6], acc[7]));
+    const __m256 sums = _mm256_add_ps(_mm256_permute2f128_ps(t0, t1, 0x20), _mm256_permute2f128_ps(t0, t1, 0x31));
+    const __m256 kl = _mm256_sub_ps(_mm256_set1_ps(self), sums);
+    const __m256 valid = _mm256_castsi256_ps(_mm256_load_si256(reinterpret_cast<const __m256i*>(valid_bits)));
+    alignas(32) float klv[8];
+    _mm256_store_ps(klv, _mm256_blendv_ps(_mm256_set1_ps(-std::numeric_limits<float>::infinity()), kl, valid));
+    float best = klv[0];
+    for (int o = 1; o < 8; ++o) best = klv[o] > best ? klv[o] : best;
+    out[i] = best == -std::numeric_limits<float>::infinity() ? 0.0f : best;
+  }
+}
+#endif
 
 inline float square32(double r) {
   const float f = static_cast<float>(r);
@@ -631,7 +706,16 @@ void PointMap::refresh_consistency() {
     }
   }
   PROF(1);
+#ifdef NF_HAVE_AVX2_KL
+  static const bool avx2 = __builtin_cpu_supports("avx2");
+  if (avx2) {
+    kl_rows_avx2(probs_, logp_, links_, stale_.data(), count, M_, consistency_);
+  } else {
+    kl_rows(probs_, logp_, links_, stale_.data(), count, M_, consistency_);
+  }
+#else
   kl_rows(probs_, logp_, links_, stale_.data(), count, M_, consistency_);
+#endif
   PROF(2);
 #ifdef NF_PROFILE
   g_n[2] += count;
