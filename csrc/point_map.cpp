@@ -258,13 +258,14 @@ PointMap::PointMap(const PointMapConfig& c)
   call_cell_ = 2.0 * (c.merge_radius + 1e-6) * 1.001;
 }
 
-void PointMap::validate(const float* points, const float* probs, int64_t n) const {
+void PointMap::validate(const float* points, const float* probs, int64_t n, float* inv_sum) const {
   if (n < 0) throw InputError("negative number of points");
-  // Fast path on the bit patterns (integer max reductions vectorise, float ones do not):
-  // |coordinate| <= 1e5 and probabilities in [0, FLT_MAX / 4096] compare as unsigned integers
-  // (negative values, NaN and inf compare above), a row with a positive value has a positive
-  // signed maximum. Only when something fails does the slow pass below run, to name the row
-  // (or to accept -0.0).
+  // Fast path on the bit patterns (integer max reductions over the whole arrays vectorise,
+  // float ones do not): |coordinate| <= 1e5 and probabilities in [0, FLT_MAX / 4096] compare
+  // as unsigned integers (negative values, NaN and inf compare above). Then every row sum is
+  // finite and it is positive exactly when the row has a positive value; the sums are kept
+  // (inv_sum[r] = 1 / sum) for the normalisation. Only when something fails does the slow
+  // pass below run, to name the row (or to accept -0.0).
   const float lim = static_cast<float>(kMaxCoordinate);
   const float vmax = std::numeric_limits<float>::max() / 4096;
   auto bits = [](const float* v) {
@@ -277,18 +278,19 @@ void PointMap::validate(const float* points, const float* probs, int64_t n) cons
     const uint32_t b = bits(points + i) & 0x7fffffffu;
     worst_xyz = b > worst_xyz ? b : worst_xyz;
   }
-  bool ok = worst_xyz <= bits(&lim);
-  for (int64_t r = 0; r < n && ok; ++r) {
-    const float* p = probs + r * M_;
-    int32_t best = 0;
-    for (int k = 0; k < M_; ++k) {
-      const uint32_t b = bits(p + k);
-      worst_prob = b > worst_prob ? b : worst_prob;
-      best = int32_t(b) > best ? int32_t(b) : best;
-    }
-    ok = best > 0;
+  for (int64_t i = 0; i < n * M_; ++i) {
+    const uint32_t b = bits(probs + i);
+    worst_prob = b > worst_prob ? b : worst_prob;
   }
-  ok = ok && worst_prob <= bits(&vmax);
+  bool ok = worst_xyz <= bits(&lim) && worst_prob <= bits(&vmax);
+  bool all_positive = true;
+  for (int64_t r = 0; r < n; ++r) {
+    const float* p = probs + r * M_;
+    const float sum = lane_sum(M_, [p](int k) { return p[k]; });
+    all_positive &= sum > 0.0f;
+    if (inv_sum) inv_sum[r] = 1.0f / sum;
+  }
+  ok = ok && all_positive;
   if (ok) return;
   for (int64_t r = 0; r < n; ++r) {
     for (int a = 0; a < 3; ++a) {
@@ -466,7 +468,8 @@ IntegrateStats PointMap::integrate(const float* points, const float* probs, int6
   // 4. links of the new points: every link is the lexicographic minimum of (d2, index) over
   //    its candidates, so the order of the updates does not matter.
   // Phases 1-2 change nothing, so bad input and capacity are refused before any change.
-  validate(points, probs, n);
+  inv_sum_.resize(size_t(n));
+  validate(points, probs, n, inv_sum_.data());
   target_.resize(size_t(n));
   target_d2_.resize(size_t(n));
   nearest_stored(points, n, target_.data(), target_d2_.data());
@@ -487,7 +490,7 @@ IntegrateStats PointMap::integrate(const float* points, const float* probs, int6
       __builtin_prefetch(row + M_ - 1);
     }
     const float* in = probs + r * M_;
-    const float inv = 1.0f / lane_sum(M_, [in](int k) { return in[k]; });
+    const float inv = inv_sum_[r];
     for (int k = 0; k < M_; ++k) p[k] = in[k] * inv;
     if (target_[r] >= 0) {
       fuse_into(target_[r], p.data());

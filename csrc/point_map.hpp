@@ -105,7 +105,8 @@ class PointMap {
   void clear();
 
  private:
-  void validate(const float* points, const float* probs, int64_t n) const;
+  // Throws InputError for bad input; fills inv_sum[r] = 1 / (sum of row r) when given.
+  void validate(const float* points, const float* probs, int64_t n, float* inv_sum = nullptr) const;
   int32_t nearest_within_merge(float px, float py, float pz) const;
   void nearest_stored(const float* points, int64_t n, int32_t* best, float* best_d2) const;
   int64_t resolve_within_call(const float* points, int64_t n, int32_t* target, const float* best_d2);
@@ -138,6 +139,7 @@ class PointMap {
   // Scratch of integrate(): per row the fuse target (or -1) and its d2.
   std::vector<int32_t> target_;
   std::vector<float> target_d2_;
+  std::vector<float> inv_sum_;
   // The points appended by the current integrate() call, hashed by cells of side
   // > 2 * merge_radius (resolve_within_call): bucket heads, chain links, coordinates.
   static constexpr int kCallBuckets = 4096;
