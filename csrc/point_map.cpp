@@ -260,29 +260,18 @@ PointMap::PointMap(const PointMapConfig& c)
 
 void PointMap::validate(const float* points, const float* probs, int64_t n, float* inv_sum) const {
   if (n < 0) throw InputError("negative number of points");
-  // Fast path on the bit patterns (integer max reductions over the whole arrays vectorise,
-  // float ones do not): |coordinate| <= 1e5 and probabilities in [0, FLT_MAX / 4096] compare
-  // as unsigned integers (negative values, NaN and inf compare above). Then every row sum is
-  // finite and it is positive exactly when the row has a positive value; the sums are kept
-  // (inv_sum[r] = 1 / sum) for the normalisation. Only when something fails does the slow
-  // pass below run, to name the row (or to accept -0.0).
+  // Fast path: one branch-free pass over each whole array (comparisons vectorise): every
+  // |coordinate| <= 1e5 and every probability in [0, FLT_MAX / 4096] (NaN fails both
+  // comparisons; -0.0 passes, as it should). Then every row sum is finite, and it is positive
+  // exactly when the row has a positive value; the sums are kept (inv_sum[r] = 1 / sum) for
+  // the normalisation. Only when something fails does the slow pass below run, to name the
+  // row.
   const float lim = static_cast<float>(kMaxCoordinate);
   const float vmax = std::numeric_limits<float>::max() / 4096;
-  auto bits = [](const float* v) {
-    uint32_t b;
-    std::memcpy(&b, v, sizeof b);
-    return b;
-  };
-  uint32_t worst_xyz = 0, worst_prob = 0;
-  for (int64_t i = 0; i < n * 3; ++i) {
-    const uint32_t b = bits(points + i) & 0x7fffffffu;
-    worst_xyz = b > worst_xyz ? b : worst_xyz;
-  }
-  for (int64_t i = 0; i < n * M_; ++i) {
-    const uint32_t b = bits(probs + i);
-    worst_prob = b > worst_prob ? b : worst_prob;
-  }
-  bool ok = worst_xyz <= bits(&lim) && worst_prob <= bits(&vmax);
+  int bad = 0;
+  for (int64_t i = 0; i < n * 3; ++i) bad |= int(!(std::fabs(points[i]) <= lim));
+  for (int64_t i = 0; i < n * M_; ++i) bad |= int(!(probs[i] >= 0.0f)) | int(probs[i] > vmax);
+  bool ok = bad == 0;
   bool all_positive = true;
   for (int64_t r = 0; r < n; ++r) {
     const float* p = probs + r * M_;
