@@ -5,6 +5,7 @@
 #include <cstring>
 #include <limits>
 
+#include <emmintrin.h>  // SSE2: baseline x86-64
 #include <immintrin.h>  // AVX2, only in functions compiled for it and chosen at run time
 
 namespace navfusion {
@@ -342,7 +343,7 @@ void PointMap::nearest_stored(const float* points, int64_t n, int32_t* best_out,
   }
   constexpr int kBatch = 32;
   const int32_t* slots[kBatch][8];
-  int32_t heads[kBatch][8];
+  const Chunk* heads[kBatch][8];
   for (int64_t base = 0; base < n; base += kBatch) {
     const int m = int(std::min<int64_t>(kBatch, n - base));
     for (int b = 0; b < m; ++b) {
@@ -353,8 +354,8 @@ void PointMap::nearest_stored(const float* points, int64_t n, int32_t* best_out,
     for (int b = 0; b < m; ++b)
       for (int c = 0; c < 8; ++c) {
         const int32_t h = *slots[b][c];
-        heads[b][c] = h < 0 ? BlockGrid::kNoChunk : h;
-        grid_.prefetch_chunk(heads[b][c]);
+        heads[b][c] = &grid_.chunk(h < 0 ? BlockGrid::kNoChunk : h);
+        __builtin_prefetch(heads[b][c]);
       }
     for (int b = 0; b < m; ++b) {
       const float* p = points + (base + b) * 3;
@@ -369,17 +370,27 @@ void PointMap::nearest_stored(const float* points, int64_t n, int32_t* best_out,
       };
       const uint64_t none = key_of(merge2_, 0);
       uint64_t best = none;
+      const __m128 PX = _mm_set1_ps(px), PY = _mm_set1_ps(py), PZ = _mm_set1_ps(pz);
       auto scan = [&](const Chunk& ch) {
+        // The 3 slot distances in one SSE register, evaluated as dist2() does ((dx*dx +
+        // dy*dy) + dz*dz, no FMA): x and y are loaded with a neighbouring coordinate in lane 3
+        // (ignored), z from one float earlier and rotated, so no lane reads a non-coordinate.
+        const __m128 dx = _mm_sub_ps(_mm_loadu_ps(ch.x), PX);
+        const __m128 dy = _mm_sub_ps(_mm_loadu_ps(ch.y), PY);
+        const __m128 zr = _mm_loadu_ps(ch.y + Chunk::kCapacity - 1);  // y2 z0 z1 z2
+        const __m128 dz = _mm_sub_ps(_mm_shuffle_ps(zr, zr, _MM_SHUFFLE(0, 3, 2, 1)), PZ);
+        alignas(16) float d2[4];
+        _mm_store_ps(d2, _mm_add_ps(_mm_add_ps(_mm_mul_ps(dx, dx), _mm_mul_ps(dy, dy)), _mm_mul_ps(dz, dz)));
         for (int s = 0; s < Chunk::kCapacity; ++s) {
-          const uint64_t key = key_of(dist2(px, py, pz, ch.x[s], ch.y[s], ch.z[s]), ch.id[s]);
+          const uint64_t key = key_of(d2[s], ch.id[s]);
           best = key < best ? key : best;
         }
       };
       // Every candidate's head chunk (the empty chunk for none), then the rare longer chains.
 #pragma GCC unroll 8
-      for (int c = 0; c < 8; ++c) scan(grid_.chunk(heads[b][c]));
+      for (int c = 0; c < 8; ++c) scan(*heads[b][c]);
       for (int c = 0; c < 8; ++c)
-        for (int32_t h = grid_.chunk(heads[b][c]).next; h >= 0; h = grid_.chunk(h).next) scan(grid_.chunk(h));
+        for (int32_t h = heads[b][c]->next; h >= 0; h = grid_.chunk(h).next) scan(grid_.chunk(h));
       const bool found = best != none;
       const uint32_t bits = uint32_t(best >> 32);
       float best_d2;
