@@ -622,13 +622,20 @@ void PointMap::link_new_points(int32_t first, int32_t end) {
     // 1. the points in the link range, from the chunks (distances of a chunk's slots first;
     //    unused slots are at +inf, out of range);
     cand_.clear();
+    const __m128 PX = _mm_set1_ps(px), PY = _mm_set1_ps(py), PZ = _mm_set1_ps(pz);
+    const __m128 LO = _mm_set1_ps(link_lo2_), HI = _mm_set1_ps(link_hi2_);
     grid_.for_each_chunk_in_radius(px, py, pz, cfg_.link_radius_max, [&](const Chunk& ch) {
-      float d2s[Chunk::kCapacity];
-      unsigned in_range = 0;
-      for (int s = 0; s < Chunk::kCapacity; ++s) {
-        d2s[s] = dist2(px, py, pz, ch.x[s], ch.y[s], ch.z[s]);
-        in_range |= unsigned((d2s[s] >= link_lo2_) & (d2s[s] <= link_hi2_) & (ch.id[s] != i)) << s;
-      }
+      // The slot distances in one SSE register, as in nearest_stored (lane 3 is ignored).
+      const __m128 dx = _mm_sub_ps(_mm_loadu_ps(ch.x), PX);
+      const __m128 dy = _mm_sub_ps(_mm_loadu_ps(ch.y), PY);
+      const __m128 zr = _mm_loadu_ps(ch.y + Chunk::kCapacity - 1);  // y2 z0 z1 z2
+      const __m128 dz = _mm_sub_ps(_mm_shuffle_ps(zr, zr, _MM_SHUFFLE(0, 3, 2, 1)), PZ);
+      const __m128 d2v = _mm_add_ps(_mm_add_ps(_mm_mul_ps(dx, dx), _mm_mul_ps(dy, dy)), _mm_mul_ps(dz, dz));
+      alignas(16) float d2s[4];
+      _mm_store_ps(d2s, d2v);
+      unsigned in_range =
+          unsigned(_mm_movemask_ps(_mm_and_ps(_mm_cmpge_ps(d2v, LO), _mm_cmple_ps(d2v, HI)))) & 7u;
+      for (int s = 0; s < Chunk::kCapacity; ++s) in_range &= ~(unsigned(ch.id[s] == i) << s);
       for (; in_range; in_range &= in_range - 1) {
         const int s = __builtin_ctz(in_range);
         const float qx = ch.x[s], qy = ch.y[s], qz = ch.z[s];
