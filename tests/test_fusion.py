@@ -377,3 +377,33 @@ def test_integrate_depth_bad_pixel_probs_leave_map_unchanged():
     with pytest.raises(TypeError):
         m.integrate_depth(depth.astype(np.float64), probs, intr, camera_to_world(0, 0, 0, 0.88))
     assert_unchanged(m, snap)
+
+
+def test_rows_fuse_into_points_appended_earlier_in_the_same_call():
+    # Row 1 has an old point 3.5 cm away and the point appended by row 0 of the same call 1 cm
+    # away: it fuses into the new one. Row 3 is exactly 1/32 m from an old point and from the
+    # point appended by row 2: the lower index (the old one) wins the tie.
+    m, ref = PointMap(3), ReferencePointMap(3)
+    old = np.array([[0, 0, 0], [1.0, 0, 0], [0.5, 0, 0]], np.float32)
+    oh = np.eye(3, dtype=np.float32)
+    for mm in (m, ref):
+        mm.integrate(old, oh)
+    rows = np.array([[0.045, 0, 0], [0.035, 0, 0], [0.5625, 0, 0], [0.53125, 0, 0]], np.float32)
+    probs = np.array([[0, 0, 1], [0, 1, 0], [0, 0, 1], [0, 1, 0]], np.float32)
+    s = m.integrate(rows, probs)
+    assert (s.inserted, s.fused) == ref.integrate(rows, probs) == (2, 2)
+    assert_matches(m, ref)
+    np.testing.assert_allclose(m.probs[3], [0, 0.5, 0.5], atol=1e-6)  # row 1 went to point 3
+    np.testing.assert_allclose(m.probs[2], [0, 0.5, 0.5], atol=1e-6)  # row 3 went to old point 2
+
+
+@pytest.mark.parametrize("kind", ["surface", "duplicates", "boundaries"])
+def test_one_large_call_equals_reference(kind):
+    # Every row of one call against the points appended by earlier rows of the same call.
+    rng = np.random.default_rng(12)
+    m, ref = PointMap(M), ReferencePointMap(M)
+    pts = stream(kind, 12, 2500)
+    probs = random_probs(rng, len(pts))
+    s = m.integrate(pts, probs)
+    assert (s.inserted, s.fused) == ref.integrate(pts, probs)
+    assert_matches(m, ref)
