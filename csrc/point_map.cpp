@@ -271,7 +271,12 @@ void PointMap::validate(const float* points, const float* probs, int64_t n, floa
   const float vmax = std::numeric_limits<float>::max() / 4096;
   int bad = 0;
   for (int64_t i = 0; i < n * 3; ++i) bad |= int(!(std::fabs(points[i]) <= lim));
-  for (int64_t i = 0; i < n * M_; ++i) bad |= int(!(probs[i] >= 0.0f)) | int(probs[i] > vmax);
+  // The input is usually not in cache yet: it streams in, requested 1 KB ahead.
+  for (int64_t base = 0; base < n * M_; base += 16) {
+    __builtin_prefetch(probs + base + 256);
+    const int64_t end = std::min(base + 16, n * M_);
+    for (int64_t i = base; i < end; ++i) bad |= int(!(probs[i] >= 0.0f)) | int(probs[i] > vmax);
+  }
   bool ok = bad == 0;
   bool all_positive = true;
   for (int64_t r = 0; r < n; ++r) {
@@ -567,12 +572,17 @@ void PointMap::fuse_into(int32_t q, const float* p) {
   float fused[4096];
   for (int k = 0; k < M_; ++k) fused[k] = s[k] > p[k] ? s[k] : p[k];
   const float inv = 1.0f / lane_sum(M_, [&fused](int k) { return fused[k]; });
-  bool changed = false;
+  // Changed bits (not values, so the loop vectorises; a -0.0 for 0.0 only costs a refresh).
+  uint32_t diff = 0;
   for (int k = 0; k < M_; ++k) {
     const float v = fused[k] * inv;
-    changed |= v != s[k];
+    uint32_t a, b;
+    std::memcpy(&a, &v, sizeof a);
+    std::memcpy(&b, &s[k], sizeof b);
+    diff |= a ^ b;
     s[k] = v;
   }
+  const bool changed = diff != 0;
   // Unchanged probabilities (e.g. the same one-hot label again) leave the KL cache valid.
   if (changed && !(flags_[q] & kProbsChanged)) {
     flags_[q] |= kProbsChanged;
