@@ -228,6 +228,15 @@ class BlockGrid {
     const double gx = g2a[0], gy = g2a[1], gz = g2a[2];
     const double g2m[8] = {0.0, gz, gy, gy + gz, gx, gx + gz, gx + gy, gx + gy + gz};
     const bool any_cross = cross[0] | cross[1] | cross[2];
+    if (!any_cross && own_brick >= 0) {
+      // All 8 blocks in the own brick (two rows in three): fixed offsets from the own slot.
+      const int32_t* own = bricks_.row(own_brick) + ((lx << (2 * kBrickBits)) | (ly << kBrickBits) | lz);
+      const int ox = step[0] * (kBrickSide * kBrickSide), oy = step[1] * kBrickSide, oz = step[2];
+      const int off[8] = {0, oz, oy, oy + oz, ox, ox + oz, ox + oy, ox + oy + oz};
+#pragma GCC unroll 8
+      for (int m = 0; m < 8; ++m) slots[m] = g2m[m] <= r2 ? own + off[m] : &kNone;
+      return;
+    }
 #pragma GCC unroll 8
     for (int m = 0; m < 8; ++m) {
       const int dx = (m & 4) ? step[0] : 0, dy = (m & 2) ? step[1] : 0, dz = (m & 1) ? step[2] : 0;
