@@ -624,51 +624,64 @@ void PointMap::link_new_points(int32_t first, int32_t end) {
   for (int32_t i = first; i < end; ++i) {
     const float* pi = xyz_.row(i);
     const float px = pi[0], py = pi[1], pz = pi[2];
-    int32_t own[kOctants];
-    float own_d2[kOctants];
-    std::fill(own, own + kOctants, -1);
-    std::fill(own_d2, own_d2 + kOctants, std::numeric_limits<float>::infinity());
     // Stages, so that the scattered reads of many neighbours are in flight together:
-    // 1. the points in the link range, from the chunks (distances of a chunk's slots first;
-    //    unused slots are at +inf, out of range);
-    cand_.clear();
+    // 1. the points in the link range, from the chunks, without branching per slot: the
+    //    distances and both octants of a chunk's 3 slots in SSE registers (lane 3 ignored),
+    //    each slot written as a candidate and kept (n advances) only when in range and not i;
+    size_t n = 0;
     const __m128 PX = _mm_set1_ps(px), PY = _mm_set1_ps(py), PZ = _mm_set1_ps(pz);
     const __m128 LO = _mm_set1_ps(link_lo2_), HI = _mm_set1_ps(link_hi2_);
     grid_.for_each_chunk_in_radius(px, py, pz, cfg_.link_radius_max, [&](const Chunk& ch) {
-      // The slot distances in one SSE register, as in nearest_stored (lane 3 is ignored).
-      const __m128 dx = _mm_sub_ps(_mm_loadu_ps(ch.x), PX);
-      const __m128 dy = _mm_sub_ps(_mm_loadu_ps(ch.y), PY);
+      const __m128 X = _mm_loadu_ps(ch.x), Y = _mm_loadu_ps(ch.y);
       const __m128 zr = _mm_loadu_ps(ch.y + Chunk::kCapacity - 1);  // y2 z0 z1 z2
-      const __m128 dz = _mm_sub_ps(_mm_shuffle_ps(zr, zr, _MM_SHUFFLE(0, 3, 2, 1)), PZ);
+      const __m128 Z = _mm_shuffle_ps(zr, zr, _MM_SHUFFLE(0, 3, 2, 1));
+      const __m128 dx = _mm_sub_ps(X, PX), dy = _mm_sub_ps(Y, PY), dz = _mm_sub_ps(Z, PZ);
       const __m128 d2v = _mm_add_ps(_mm_add_ps(_mm_mul_ps(dx, dx), _mm_mul_ps(dy, dy)), _mm_mul_ps(dz, dz));
       alignas(16) float d2s[4];
       _mm_store_ps(d2s, d2v);
-      unsigned in_range =
-          unsigned(_mm_movemask_ps(_mm_and_ps(_mm_cmpge_ps(d2v, LO), _mm_cmple_ps(d2v, HI)))) & 7u;
-      for (int s = 0; s < Chunk::kCapacity; ++s) in_range &= ~(unsigned(ch.id[s] == i) << s);
-      for (; in_range; in_range &= in_range - 1) {
-        const int s = __builtin_ctz(in_range);
-        const float qx = ch.x[s], qy = ch.y[s], qz = ch.z[s];
-        cand_.push_back({ch.id[s], d2s[s], qx, qy, qz, octant(px, py, pz, qx, qy, qz),
-                         octant(qx, qy, qz, px, py, pz), -1});
+      unsigned keep = unsigned(_mm_movemask_ps(_mm_and_ps(_mm_cmpge_ps(d2v, LO), _mm_cmple_ps(d2v, HI))));
+      // Octant of the slot seen from i (coordinates >= i's) and of i seen from the slot (<=).
+      const unsigned gx = unsigned(_mm_movemask_ps(_mm_cmpge_ps(X, PX))), gy = unsigned(_mm_movemask_ps(_mm_cmpge_ps(Y, PY))),
+                     gz = unsigned(_mm_movemask_ps(_mm_cmpge_ps(Z, PZ)));
+      const unsigned lx = unsigned(_mm_movemask_ps(_mm_cmple_ps(X, PX))), ly = unsigned(_mm_movemask_ps(_mm_cmple_ps(Y, PY))),
+                     lz = unsigned(_mm_movemask_ps(_mm_cmple_ps(Z, PZ)));
+      if (cand_.size() < n + Chunk::kCapacity) cand_.resize(2 * (n + Chunk::kCapacity));
+      for (int s = 0; s < Chunk::kCapacity; ++s) {
+        Candidate& c = cand_[n];
+        c.j = ch.id[s];
+        c.d2 = d2s[s];
+        c.qx = ch.x[s];
+        c.qy = ch.y[s];
+        c.qz = ch.z[s];
+        c.o = int(((gx >> s) & 1) << 2 | ((gy >> s) & 1) << 1 | ((gz >> s) & 1));
+        c.oj = int(((lx >> s) & 1) << 2 | ((ly >> s) & 1) << 1 | ((lz >> s) & 1));
+        n += ((keep >> s) & 1) & unsigned(ch.id[s] != i);
       }
     });
-    // 2. i's own links; the link rows of the old neighbours are requested;
-    for (const Candidate& c : cand_) {
-      if (c.d2 < own_d2[c.o] || (c.d2 == own_d2[c.o] && c.j < own[c.o])) {
-        own_d2[c.o] = c.d2;
-        own[c.o] = c.j;
-      }
+    // 2. i's own links: per octant the minimum of (d2, index) as one 64-bit key (d2 >= 0
+    //    orders like its bits), without branches; the old neighbours' link rows are requested;
+    uint64_t own_key[kOctants];
+    std::fill(own_key, own_key + kOctants, ~uint64_t(0));
+    for (size_t k = 0; k < n; ++k) {
+      const Candidate& c = cand_[k];
+      uint32_t bits;
+      std::memcpy(&bits, &c.d2, sizeof bits);
+      const uint64_t key = uint64_t(bits) << 32 | uint32_t(c.j);
+      own_key[c.o] = key < own_key[c.o] ? key : own_key[c.o];
       if (c.j < first) __builtin_prefetch(links_.row(c.j) + c.oj);
     }
+    int32_t own[kOctants];
+    for (int o = 0; o < kOctants; ++o) own[o] = own_key[o] == ~uint64_t(0) ? -1 : int32_t(uint32_t(own_key[o]));
     // 3. each old neighbour's link in i's octant, whose position is requested;
-    for (Candidate& c : cand_) {
+    for (size_t k = 0; k < n; ++k) {
+      Candidate& c = cand_[k];
       if (c.j >= first) continue;
       c.cur = links_.row(c.j)[c.oj];
       if (c.cur >= 0) __builtin_prefetch(xyz_.row(c.cur));
     }
     // 4. is i nearer to the old neighbour j than that link (ties: the lower index)?
-    for (const Candidate& c : cand_) {
+    for (size_t k = 0; k < n; ++k) {
+      const Candidate& c = cand_[k];
       if (c.j >= first) continue;
       if (c.cur >= 0) {
         const float* pk = xyz_.row(c.cur);
