@@ -111,11 +111,11 @@ class BlockGrid {
     int32_t heads[kMaxHeads + 64];
     int n = 0;
     for (int64_t kx = lo[0] >> kBrickBits; kx <= hi[0] >> kBrickBits; ++kx) {
-      const int64_t x0 = std::max(lo[0], kx << kBrickBits), x1 = std::min(hi[0], (kx << kBrickBits) + m);
+      const int64_t x0 = std::max(lo[0], kx * kBrickSide), x1 = std::min(hi[0], kx * kBrickSide + m);
       for (int64_t ky = lo[1] >> kBrickBits; ky <= hi[1] >> kBrickBits; ++ky) {
-        const int64_t y0 = std::max(lo[1], ky << kBrickBits), y1 = std::min(hi[1], (ky << kBrickBits) + m);
+        const int64_t y0 = std::max(lo[1], ky * kBrickSide), y1 = std::min(hi[1], ky * kBrickSide + m);
         for (int64_t kz = lo[2] >> kBrickBits; kz <= hi[2] >> kBrickBits; ++kz) {
-          const int64_t z0 = std::max(lo[2], kz << kBrickBits), z1 = std::min(hi[2], (kz << kBrickBits) + m);
+          const int64_t z0 = std::max(lo[2], kz * kBrickSide), z1 = std::min(hi[2], kz * kBrickSide + m);
           const int32_t brick = find_brick(pack(kx, ky, kz));
           if (brick < 0) continue;
           const int32_t* slots = bricks_.row(brick);
