@@ -48,6 +48,7 @@ class BlockGrid {
       : block_size_(block_size), inv_block_(1.0 / block_size), bricks_(kBrickBlocks), chunks_(1) {
     table_keys_.assign(kInitialTable, kEmptyKey);
     table_vals_.assign(kInitialTable, -1);
+    std::fill(cache_keys_, cache_keys_ + (1 << kCacheBits), kEmptyKey);
     add_empty_chunk();
   }
 
@@ -223,7 +224,7 @@ class BlockGrid {
       cross[a] = down ? local == 0 : local == kBrickSide - 1;
     }
     const double r2 = (r + kEps) * (r + kEps);
-    const int32_t own_brick = find_brick(pack(k[0] >> kBrickBits, k[1] >> kBrickBits, k[2] >> kBrickBits));
+    const int32_t own_brick = find_brick_cached(pack(k[0] >> kBrickBits, k[1] >> kBrickBits, k[2] >> kBrickBits));
     const int lx = int(k[0]) & (kBrickSide - 1), ly = int(k[1]) & (kBrickSide - 1), lz = int(k[2]) & (kBrickSide - 1);
     const double gx = g2a[0], gy = g2a[1], gz = g2a[2];
     const double g2m[8] = {0.0, gz, gy, gy + gz, gx, gx + gz, gx + gy, gx + gy + gz};
@@ -242,7 +243,7 @@ class BlockGrid {
       const int dx = (m & 4) ? step[0] : 0, dy = (m & 2) ? step[1] : 0, dz = (m & 1) ? step[2] : 0;
       int32_t brick = own_brick;
       if (any_cross && (((m & 4) && cross[0]) | ((m & 2) && cross[1]) | ((m & 1) && cross[2])))
-        brick = find_brick(pack((k[0] + dx) >> kBrickBits, (k[1] + dy) >> kBrickBits, (k[2] + dz) >> kBrickBits));
+        brick = find_brick_cached(pack((k[0] + dx) >> kBrickBits, (k[1] + dy) >> kBrickBits, (k[2] + dz) >> kBrickBits));
       const int local = (((lx + dx) & (kBrickSide - 1)) << (2 * kBrickBits)) |
                         (((ly + dy) & (kBrickSide - 1)) << kBrickBits) | ((lz + dz) & (kBrickSide - 1));
       const bool use = (brick >= 0) & (g2m[m] <= r2);
@@ -264,6 +265,7 @@ class BlockGrid {
     add_empty_chunk();
     table_keys_.assign(kInitialTable, kEmptyKey);
     table_vals_.assign(kInitialTable, -1);
+    std::fill(cache_keys_, cache_keys_ + (1 << kCacheBits), kEmptyKey);
   }
 
  private:
@@ -358,6 +360,21 @@ class BlockGrid {
     return k;
   }
 
+  // find_brick behind a small direct-mapped cache of bricks found (one multiply and an L1
+  // read instead of the mix and the probe of a table that outgrows L1). Bricks never move and
+  // are only removed by clear(), which empties the cache; absent bricks are not cached. It is
+  // state changed by a const query: used only from integrate(), which mutates anyway.
+  int32_t find_brick_cached(int64_t key) const {
+    const size_t h = size_t((uint64_t(key) * 0x9e3779b97f4a7c15ULL) >> (64 - kCacheBits));
+    if (cache_keys_[h] == key) return cache_vals_[h];
+    const int32_t b = find_brick(key);
+    if (b >= 0) {
+      cache_keys_[h] = key;
+      cache_vals_[h] = b;
+    }
+    return b;
+  }
+
   int32_t find_brick(int64_t key) const {
     const size_t mask = table_keys_.size() - 1;
     for (size_t i = mix(uint64_t(key)) & mask;; i = (i + 1) & mask) {
@@ -401,6 +418,9 @@ class BlockGrid {
   double inv_block_;
   RowStore<int32_t, 4> bricks_;  // one row of 512 chunk heads per brick, 16 bricks a page
   RowStore<Chunk> chunks_;
+  static constexpr int kCacheBits = 8;
+  mutable int64_t cache_keys_[1 << kCacheBits];
+  mutable int32_t cache_vals_[1 << kCacheBits];
   std::vector<int64_t> table_keys_;
   std::vector<int32_t> table_vals_;
 };
