@@ -719,10 +719,15 @@ void PointMap::refresh_consistency() {
   // point it links to changed. Links are not symmetric, so the last case needs a scan of all
   // links against a map of the changed points: changed[j + 1] = 1 for a point j whose probabilities changed; changed[0] (no link, -1)
   // stays 0. One byte per point (P bytes stay in L2) and no shifts: a plain load per link.
+  // Scratch that grows with the map (by an eighth at a time, not doubling: it counts in nbytes).
+  if (changed_.capacity() < size_t(P) + 1) changed_.reserve(size_t(P) + size_t(P) / 8 + 64);
   changed_.assign(size_t(P) + 1, 0);
   for (int32_t i : dirty_probs_) changed_[size_t(i) + 1] = 1;
   const uint8_t* C = changed_.data() + 1;
-  if (stale_.size() < size_t(P) + 1) stale_.resize(size_t(P) + 1);
+  if (stale_.size() < size_t(P) + 1) {
+    stale_.reserve(size_t(P) + size_t(P) / 8 + 64);
+    stale_.resize(size_t(P) + 1);
+  }
   int32_t* out = stale_.data();
   size_t count = 0;
   for (int64_t base = 0; base < P; base += RowStore<int32_t>::kRows) {
@@ -852,10 +857,16 @@ void PointMap::sample(int64_t k, uint64_t seed, float* out) {
 }
 
 size_t PointMap::nbytes() const {
+  // Scratch buffers that persist between calls count too (the refresh's stale list and
+  // changed map are O(P)).
+  const size_t scratch = (stale_.capacity() + target_.capacity() + call_head_.capacity() +
+                          call_next_.capacity() + call_touched_.capacity()) * sizeof(int32_t) +
+                         (target_d2_.capacity() + inv_sum_.capacity() + call_xyz_.capacity()) * sizeof(float) +
+                         changed_.capacity() + cand_.capacity() * sizeof(Candidate);
   return xyz_.nbytes() + probs_.nbytes() + logp_.nbytes() + links_.nbytes() +
          consistency_.nbytes() + flags_.nbytes() +
          (dirty_probs_.capacity() + dirty_links_.capacity()) * sizeof(int32_t) +
-         grid_.nbytes() + sizeof(*this);
+         grid_.nbytes() + scratch + sizeof(*this);
 }
 
 void PointMap::clear() {
