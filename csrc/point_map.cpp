@@ -5,8 +5,12 @@
 #include <cstring>
 #include <limits>
 
+#if defined(__SSE2__)
 #include <emmintrin.h>  // SSE2: baseline x86-64
+#endif
+#if defined(__x86_64__) && defined(__GNUC__)
 #include <immintrin.h>  // AVX2, only in functions compiled for it and chosen at run time
+#endif
 
 namespace navfusion {
 namespace {
@@ -21,6 +25,60 @@ inline float dist2(float ax, float ay, float az, float bx, float by, float bz) {
 // Octant of b as seen from a.
 inline int octant(float ax, float ay, float az, float bx, float by, float bz) {
   return (bx >= ax) << 2 | (by >= ay) << 1 | int(bz >= az);
+}
+
+// A chunk's slots seen from p: d2[s] = dist2(p, slot s) (the same float32 operations, no FMA),
+// and (view_chunk) bit s of ge[a] / le[a] = slot coordinate a >= / <= p's, for octants. With
+// SSE2 the 3 slots are one register: x and y are loaded with a neighbouring coordinate in
+// lane 3 (ignored), z from one float earlier and rotated, so no lane computes on a
+// non-coordinate. Elsewhere plain loops.
+inline void chunk_dist2(const Chunk& ch, float px, float py, float pz, float* d2 /* 16-aligned, 4 */) {
+#if defined(__SSE2__)
+  const __m128 dx = _mm_sub_ps(_mm_loadu_ps(ch.x), _mm_set1_ps(px));
+  const __m128 dy = _mm_sub_ps(_mm_loadu_ps(ch.y), _mm_set1_ps(py));
+  const __m128 zr = _mm_loadu_ps(ch.y + Chunk::kCapacity - 1);  // y2 z0 z1 z2
+  const __m128 dz = _mm_sub_ps(_mm_shuffle_ps(zr, zr, _MM_SHUFFLE(0, 3, 2, 1)), _mm_set1_ps(pz));
+  _mm_store_ps(d2, _mm_add_ps(_mm_add_ps(_mm_mul_ps(dx, dx), _mm_mul_ps(dy, dy)), _mm_mul_ps(dz, dz)));
+#else
+  for (int s = 0; s < Chunk::kCapacity; ++s) d2[s] = dist2(px, py, pz, ch.x[s], ch.y[s], ch.z[s]);
+#endif
+}
+struct SlotView {
+  alignas(16) float d2[4];
+  unsigned ge[3], le[3];
+  unsigned in_range;  // bit s: lo2 <= d2[s] <= hi2
+};
+inline void view_chunk(const Chunk& ch, float px, float py, float pz, float lo2, float hi2, SlotView& v) {
+  static_assert(Chunk::kCapacity == 3, "one SSE register per coordinate, lane 3 spare");
+#if defined(__SSE2__)
+  const __m128 PX = _mm_set1_ps(px), PY = _mm_set1_ps(py), PZ = _mm_set1_ps(pz);
+  const __m128 X = _mm_loadu_ps(ch.x), Y = _mm_loadu_ps(ch.y);
+  const __m128 zr = _mm_loadu_ps(ch.y + Chunk::kCapacity - 1);  // y2 z0 z1 z2
+  const __m128 Z = _mm_shuffle_ps(zr, zr, _MM_SHUFFLE(0, 3, 2, 1));
+  const __m128 dx = _mm_sub_ps(X, PX), dy = _mm_sub_ps(Y, PY), dz = _mm_sub_ps(Z, PZ);
+  const __m128 d2 = _mm_add_ps(_mm_add_ps(_mm_mul_ps(dx, dx), _mm_mul_ps(dy, dy)), _mm_mul_ps(dz, dz));
+  _mm_store_ps(v.d2, d2);
+  v.in_range = unsigned(_mm_movemask_ps(_mm_and_ps(_mm_cmpge_ps(d2, _mm_set1_ps(lo2)), _mm_cmple_ps(d2, _mm_set1_ps(hi2)))));
+  v.ge[0] = unsigned(_mm_movemask_ps(_mm_cmpge_ps(X, PX)));
+  v.ge[1] = unsigned(_mm_movemask_ps(_mm_cmpge_ps(Y, PY)));
+  v.ge[2] = unsigned(_mm_movemask_ps(_mm_cmpge_ps(Z, PZ)));
+  v.le[0] = unsigned(_mm_movemask_ps(_mm_cmple_ps(X, PX)));
+  v.le[1] = unsigned(_mm_movemask_ps(_mm_cmple_ps(Y, PY)));
+  v.le[2] = unsigned(_mm_movemask_ps(_mm_cmple_ps(Z, PZ)));
+#else
+  const float p[3] = {px, py, pz};
+  const float* q[3] = {ch.x, ch.y, ch.z};
+  for (int a = 0; a < 3; ++a) v.ge[a] = v.le[a] = 0;
+  v.in_range = 0;
+  for (int s = 0; s < Chunk::kCapacity; ++s) {
+    v.d2[s] = dist2(px, py, pz, ch.x[s], ch.y[s], ch.z[s]);
+    v.in_range |= unsigned(v.d2[s] >= lo2 && v.d2[s] <= hi2) << s;
+    for (int a = 0; a < 3; ++a) {
+      v.ge[a] |= unsigned(q[a][s] >= p[a]) << s;
+      v.le[a] |= unsigned(q[a][s] <= p[a]) << s;
+    }
+  }
+#endif
 }
 
 // Sum of f(0) + ... + f(n - 1) in 8 independent lanes (two SSE registers, or one AVX
@@ -375,17 +433,9 @@ void PointMap::nearest_stored(const float* points, int64_t n, int32_t* best_out,
       };
       const uint64_t none = key_of(merge2_, 0);
       uint64_t best = none;
-      const __m128 PX = _mm_set1_ps(px), PY = _mm_set1_ps(py), PZ = _mm_set1_ps(pz);
       auto scan = [&](const Chunk& ch) {
-        // The 3 slot distances in one SSE register, evaluated as dist2() does ((dx*dx +
-        // dy*dy) + dz*dz, no FMA): x and y are loaded with a neighbouring coordinate in lane 3
-        // (ignored), z from one float earlier and rotated, so no lane reads a non-coordinate.
-        const __m128 dx = _mm_sub_ps(_mm_loadu_ps(ch.x), PX);
-        const __m128 dy = _mm_sub_ps(_mm_loadu_ps(ch.y), PY);
-        const __m128 zr = _mm_loadu_ps(ch.y + Chunk::kCapacity - 1);  // y2 z0 z1 z2
-        const __m128 dz = _mm_sub_ps(_mm_shuffle_ps(zr, zr, _MM_SHUFFLE(0, 3, 2, 1)), PZ);
         alignas(16) float d2[4];
-        _mm_store_ps(d2, _mm_add_ps(_mm_add_ps(_mm_mul_ps(dx, dx), _mm_mul_ps(dy, dy)), _mm_mul_ps(dz, dz)));
+        chunk_dist2(ch, px, py, pz, d2);
         for (int s = 0; s < Chunk::kCapacity; ++s) {
           const uint64_t key = key_of(d2[s], ch.id[s]);
           best = key < best ? key : best;
@@ -629,33 +679,21 @@ void PointMap::link_new_points(int32_t first, int32_t end) {
     //    distances and both octants of a chunk's 3 slots in SSE registers (lane 3 ignored),
     //    each slot written as a candidate and kept (n advances) only when in range and not i;
     size_t n = 0;
-    const __m128 PX = _mm_set1_ps(px), PY = _mm_set1_ps(py), PZ = _mm_set1_ps(pz);
-    const __m128 LO = _mm_set1_ps(link_lo2_), HI = _mm_set1_ps(link_hi2_);
+    SlotView v;
     grid_.for_each_chunk_in_radius(px, py, pz, cfg_.link_radius_max, [&](const Chunk& ch) {
-      const __m128 X = _mm_loadu_ps(ch.x), Y = _mm_loadu_ps(ch.y);
-      const __m128 zr = _mm_loadu_ps(ch.y + Chunk::kCapacity - 1);  // y2 z0 z1 z2
-      const __m128 Z = _mm_shuffle_ps(zr, zr, _MM_SHUFFLE(0, 3, 2, 1));
-      const __m128 dx = _mm_sub_ps(X, PX), dy = _mm_sub_ps(Y, PY), dz = _mm_sub_ps(Z, PZ);
-      const __m128 d2v = _mm_add_ps(_mm_add_ps(_mm_mul_ps(dx, dx), _mm_mul_ps(dy, dy)), _mm_mul_ps(dz, dz));
-      alignas(16) float d2s[4];
-      _mm_store_ps(d2s, d2v);
-      unsigned keep = unsigned(_mm_movemask_ps(_mm_and_ps(_mm_cmpge_ps(d2v, LO), _mm_cmple_ps(d2v, HI))));
-      // Octant of the slot seen from i (coordinates >= i's) and of i seen from the slot (<=).
-      const unsigned gx = unsigned(_mm_movemask_ps(_mm_cmpge_ps(X, PX))), gy = unsigned(_mm_movemask_ps(_mm_cmpge_ps(Y, PY))),
-                     gz = unsigned(_mm_movemask_ps(_mm_cmpge_ps(Z, PZ)));
-      const unsigned lx = unsigned(_mm_movemask_ps(_mm_cmple_ps(X, PX))), ly = unsigned(_mm_movemask_ps(_mm_cmple_ps(Y, PY))),
-                     lz = unsigned(_mm_movemask_ps(_mm_cmple_ps(Z, PZ)));
+      view_chunk(ch, px, py, pz, link_lo2_, link_hi2_, v);
       if (cand_.size() < n + Chunk::kCapacity) cand_.resize(2 * (n + Chunk::kCapacity));
       for (int s = 0; s < Chunk::kCapacity; ++s) {
         Candidate& c = cand_[n];
         c.j = ch.id[s];
-        c.d2 = d2s[s];
+        c.d2 = v.d2[s];
         c.qx = ch.x[s];
         c.qy = ch.y[s];
         c.qz = ch.z[s];
-        c.o = int(((gx >> s) & 1) << 2 | ((gy >> s) & 1) << 1 | ((gz >> s) & 1));
-        c.oj = int(((lx >> s) & 1) << 2 | ((ly >> s) & 1) << 1 | ((lz >> s) & 1));
-        n += ((keep >> s) & 1) & unsigned(ch.id[s] != i);
+        // Octant of the slot seen from i (coordinates >= i's) and of i seen from the slot (<=).
+        c.o = int(((v.ge[0] >> s) & 1) << 2 | ((v.ge[1] >> s) & 1) << 1 | ((v.ge[2] >> s) & 1));
+        c.oj = int(((v.le[0] >> s) & 1) << 2 | ((v.le[1] >> s) & 1) << 1 | ((v.le[2] >> s) & 1));
+        n += ((v.in_range >> s) & 1) & unsigned(ch.id[s] != i);
       }
     });
     // 2. i's own links: per octant the minimum of (d2, index) as one 64-bit key (d2 >= 0
