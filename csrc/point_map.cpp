@@ -475,6 +475,8 @@ int64_t PointMap::resolve_within_call(const float* points, int64_t n, int32_t* t
     k ^= k >> 29;
     return int(k & (kCallBuckets - 1));
   };
+  for (int bkt : call_touched_) call_head_[bkt] = -1;  // left over only if a call threw
+  call_touched_.clear();
   call_next_.clear();
   call_xyz_.clear();
   int32_t added = 0;
