@@ -208,10 +208,10 @@ class BlockGrid {
   // than skipping them; scanning an extra block is harmless (callers test exact distances).
   void candidates8(float px, float py, float pz, double r, const int32_t** slots) const {
     static const int32_t kNone = -1;
+    // Per axis: the block, the side of the nearer face (step) and the shrunk squared gap to it.
     int64_t k[3];
     int step[3];
     double g2a[3];
-    bool cross[3];
     const double p[3] = {px, py, pz};
     for (int a = 0; a < 3; ++a) {
       k[a] = block_of(p[a]);
@@ -220,32 +220,27 @@ class BlockGrid {
       step[a] = down ? -1 : 1;
       const double g = (down ? lo : hi) - kEps;
       g2a[a] = g > 0.0 ? g * g : 0.0;
-      const int local = int(k[a]) & (kBrickSide - 1);
-      cross[a] = down ? local == 0 : local == kBrickSide - 1;
     }
     const double r2 = (r + kEps) * (r + kEps);
-    const int32_t own_brick = find_brick_cached(pack(k[0] >> kBrickBits, k[1] >> kBrickBits, k[2] >> kBrickBits));
-    const int lx = int(k[0]) & (kBrickSide - 1), ly = int(k[1]) & (kBrickSide - 1), lz = int(k[2]) & (kBrickSide - 1);
     const double gx = g2a[0], gy = g2a[1], gz = g2a[2];
     const double g2m[8] = {0.0, gz, gy, gy + gz, gx, gx + gz, gx + gy, gx + gy + gz};
-    const bool any_cross = cross[0] | cross[1] | cross[2];
-    if (!any_cross && own_brick >= 0) {
-      // All 8 blocks in the own brick (two rows in three): fixed offsets from the own slot.
-      const int32_t* own = bricks_.row(own_brick) + ((lx << (2 * kBrickBits)) | (ly << kBrickBits) | lz);
-      const int ox = step[0] * (kBrickSide * kBrickSide), oy = step[1] * kBrickSide, oz = step[2];
-      const int off[8] = {0, oz, oy, oy + oz, ox, ox + oz, ox + oy, ox + oy + oz};
-#pragma GCC unroll 8
-      for (int m = 0; m < 8; ++m) slots[m] = g2m[m] <= r2 ? own + off[m] : &kNone;
-      return;
+    // The brick of each of the 8 blocks, looked up through the cache every time (the same
+    // brick for most of them, so mostly cache hits): no branch on whether a neighbour lies in
+    // the next brick, which would be mispredicted for a third of the rows.
+    const int64_t off = int64_t(1) << 20, mask = (int64_t(1) << 21) - 1;  // as in pack()
+    int64_t part[3][2];
+    int lc[3][2];
+    for (int a = 0; a < 3; ++a) {
+      part[a][0] = ((k[a] >> kBrickBits) + off) & mask;
+      part[a][1] = (((k[a] + step[a]) >> kBrickBits) + off) & mask;
+      lc[a][0] = int(k[a]) & (kBrickSide - 1);
+      lc[a][1] = int(k[a] + step[a]) & (kBrickSide - 1);
     }
 #pragma GCC unroll 8
     for (int m = 0; m < 8; ++m) {
-      const int dx = (m & 4) ? step[0] : 0, dy = (m & 2) ? step[1] : 0, dz = (m & 1) ? step[2] : 0;
-      int32_t brick = own_brick;
-      if (any_cross && (((m & 4) && cross[0]) | ((m & 2) && cross[1]) | ((m & 1) && cross[2])))
-        brick = find_brick_cached(pack((k[0] + dx) >> kBrickBits, (k[1] + dy) >> kBrickBits, (k[2] + dz) >> kBrickBits));
-      const int local = (((lx + dx) & (kBrickSide - 1)) << (2 * kBrickBits)) |
-                        (((ly + dy) & (kBrickSide - 1)) << kBrickBits) | ((lz + dz) & (kBrickSide - 1));
+      const int ix = (m >> 2) & 1, iy = (m >> 1) & 1, iz = m & 1;
+      const int32_t brick = find_brick_cached(part[0][ix] << 42 | part[1][iy] << 21 | part[2][iz]);
+      const int local = lc[0][ix] << (2 * kBrickBits) | lc[1][iy] << kBrickBits | lc[2][iz];
       const bool use = (brick >= 0) & (g2m[m] <= r2);
       slots[m] = use ? bricks_.row(brick < 0 ? 0 : brick) + local : &kNone;
     }
