@@ -17,8 +17,16 @@
 //   changed points and the KL of every point whose own probabilities, links or linked points'
 //   probabilities changed.
 //
+// integrate() runs in phases that give exactly the row-order result (point_map.cpp):
+// (1) every row's nearest stored point against the map as it was before the call (rows are
+// independent there, so their memory reads overlap); (2) rows in order against the points
+// appended earlier in the same call, the only thing (1) cannot see because stored positions
+// never move; (3) fusions and appends in row order; (4) the links of the new points: a link
+// is the minimum of (d2, index) over its candidates, so the order of the updates is free.
+// Phases (1)-(2) change nothing, so bad input and capacity are refused before any change.
+//
 // Memory per point: xyz (12 B) + probs and log-probs (8 M B) + links (32 B) + consistency (4 B)
-// + flags (1 B) + its share of the grid (~20-50 B).
+// + flags (1 B) + its share of the grid (~20-50 B) + the refresh's scratch (~5 B).
 #pragma once
 
 #include <cstdint>
