@@ -8,8 +8,8 @@
 // one line per few points without touching the global point arrays. (With 10 cm blocks and a
 // 4 cm merge radius a block on a surface holds 2-4 points, so bigger chunks waste memory.)
 //
-// Guarantees: `for_each_in_radius` visits every stored point q with |q - p| <= r (a
-// conservative superset; callers test the exact distance). Insertion is O(1) amortised; no
+// Guarantees: the queries visit every stored point q with |q - p| <= r (a conservative
+// superset; callers test the exact distance). Insertion is O(1) amortised; no
 // point ever moves. Not thread-safe for concurrent mutation.
 #pragma once
 
@@ -48,6 +48,8 @@ class BlockGrid {
       : block_size_(block_size), inv_block_(1.0 / block_size), bricks_(kBrickBlocks), chunks_(1) {
     table_keys_.assign(kInitialTable, kEmptyKey);
     table_vals_.assign(kInitialTable, -1);
+    std::fill(cache_keys_, cache_keys_ + (1 << kCacheBits), kEmptyKey);
+    add_empty_chunk();
   }
 
   double block_size() const { return block_size_; }
@@ -67,15 +69,8 @@ class BlockGrid {
     int32_t& head = bricks_.row(brick)[local_index(bx, by, bz)];
     if (head < 0 || chunks_[head].count == Chunk::kCapacity) {
       // A full (or missing) head chunk gets a fresh chunk in front of it.
-      const int32_t c = static_cast<int32_t>(chunks_.size());
-      Chunk& fresh = *chunks_.push_row();
-      const float inf = std::numeric_limits<float>::infinity();
-      std::fill(fresh.x, fresh.x + Chunk::kCapacity, inf);
-      std::fill(fresh.y, fresh.y + Chunk::kCapacity, inf);
-      std::fill(fresh.z, fresh.z + Chunk::kCapacity, inf);
-      std::fill(fresh.id, fresh.id + Chunk::kCapacity, -1);
-      fresh.count = 0;
-      fresh.next = head;
+      const int32_t c = add_empty_chunk();
+      chunks_[c].next = head;
       head = c;
     }
     Chunk& ch = chunks_[head];
@@ -86,16 +81,76 @@ class BlockGrid {
     ch.id[s] = id;
   }
 
-  // Calls fn(id, x, y, z) for every stored point in the blocks that intersect the ball of
-  // radius r around p (a superset of the points within r).
+  // Calls fn(chunk) for every chunk of the blocks that intersect the ball of radius r around
+  // p, in no particular order (fn sees whole chunks, unused slots at +inf). Two passes: the
+  // head chunks of the blocks are gathered first without branching on the (unpredictable)
+  // sphere test or emptiness, then the chunks are scanned with their lines requested a few
+  // chunks ahead. Each brick is looked up once and the per-axis gaps are computed once.
   template <class Fn>
-  void for_each_in_radius(float px, float py, float pz, double r, Fn&& fn) const {
-    const double r2 = (r + kEps) * (r + kEps);
-    auto limit = [r2] { return r2; };
-    auto per_chunk = [&fn](const Chunk& ch) {
-      for (int s = 0; s < ch.count; ++s) fn(ch.id[s], ch.x[s], ch.y[s], ch.z[s]);
-    };
-    visit(px, py, pz, r, limit, per_chunk);
+  void for_each_chunk_in_radius(float px, float py, float pz, double r, Fn&& fn) const {
+    constexpr int kMaxSpan = 8;
+    const double re = r + kEps, r2 = re * re;
+    const double p[3] = {px, py, pz};
+    int64_t lo[3], hi[3];
+    double g2[3][kMaxSpan];
+    for (int a = 0; a < 3; ++a) {
+      lo[a] = block_of(p[a] - re);
+      hi[a] = block_of(p[a] + re);
+      if (hi[a] - lo[a] >= kMaxSpan) {  // a radius of many blocks: the general walk
+        auto limit = [r2] { return r2; };
+        visit(px, py, pz, r, limit, fn);
+        return;
+      }
+      for (int64_t k = lo[a]; k <= hi[a]; ++k) {
+        const double g = axis_gap(p[a], k);
+        g2[a][k - lo[a]] = g * g;
+      }
+    }
+    const int m = kBrickSide - 1;
+    // At most kMaxSpan^3 heads; chains longer than one chunk are appended as they are met.
+    constexpr int kMaxHeads = kMaxSpan * kMaxSpan * kMaxSpan;
+    int32_t heads[kMaxHeads + 64];
+    int n = 0;
+    for (int64_t kx = lo[0] >> kBrickBits; kx <= hi[0] >> kBrickBits; ++kx) {
+      const int64_t x0 = std::max(lo[0], kx * kBrickSide), x1 = std::min(hi[0], kx * kBrickSide + m);
+      for (int64_t ky = lo[1] >> kBrickBits; ky <= hi[1] >> kBrickBits; ++ky) {
+        const int64_t y0 = std::max(lo[1], ky * kBrickSide), y1 = std::min(hi[1], ky * kBrickSide + m);
+        for (int64_t kz = lo[2] >> kBrickBits; kz <= hi[2] >> kBrickBits; ++kz) {
+          const int64_t z0 = std::max(lo[2], kz * kBrickSide), z1 = std::min(hi[2], kz * kBrickSide + m);
+          const int32_t brick = find_brick(pack(kx, ky, kz));
+          if (brick < 0) continue;
+          const int32_t* slots = bricks_.row(brick);
+          for (int64_t bx = x0; bx <= x1; ++bx) {
+            const double gx2 = g2[0][bx - lo[0]];
+            if (gx2 > r2) continue;
+            for (int64_t by = y0; by <= y1; ++by) {
+              const double gxy2 = gx2 + g2[1][by - lo[1]];
+              if (gxy2 > r2) continue;
+              const int32_t* col = slots + local_index(bx, by, 0);
+              for (int64_t bz = z0; bz <= z1; ++bz) {
+                const int32_t h = col[int(bz) & m];
+                heads[n] = h;
+                n += (h >= 0) & (gxy2 + g2[2][bz - lo[2]] <= r2);
+              }
+            }
+          }
+        }
+      }
+    }
+    constexpr int kAhead = 4;
+    for (int k = 0; k < std::min(n, kAhead); ++k) __builtin_prefetch(&chunks_.item(heads[k]));
+    for (int k = 0; k < n; ++k) {
+      if (k + kAhead < n) __builtin_prefetch(&chunks_.item(heads[k + kAhead]));
+      const Chunk& ch = chunks_.item(heads[k]);
+      fn(ch);
+      if (ch.next >= 0) {
+        if (n < kMaxHeads + 64) {
+          heads[n++] = ch.next;
+        } else {
+          scan_chain(ch.next, fn);  // a pathological pile of chunks: walk it in place
+        }
+      }
+    }
   }
 
   // Calls fn(chunk) for the chunks of the point's own block first, then of the other blocks
@@ -135,19 +190,64 @@ class BlockGrid {
     }
   }
 
-  // Cache hints for a coming query around p: stage 0 fetches the own block's slot, stage 1
-  // (issued later, when the slot has arrived) its head chunk. Changes nothing.
-  void prefetch(float px, float py, float pz, int stage) const {
-    const int64_t bx = block_of(px), by = block_of(py), bz = block_of(pz);
-    const int32_t brick = find_brick(pack(bx >> kBrickBits, by >> kBrickBits, bz >> kBrickBits));
-    if (brick < 0) return;
-    const int32_t* slot = bricks_.row(brick) + local_index(bx, by, bz);
-    if (stage == 0) {
-      __builtin_prefetch(slot);
-    } else if (*slot >= 0) {
-      __builtin_prefetch(&chunks_[*slot]);
+  // --- Batched nearest-first queries (PointMap::integrate's first phase) -------------------
+  // A query is split into steps so that many queries can have their memory reads in flight at
+  // once: candidates8() lists the block slots to read, the caller prefetches them, reads the
+  // head chunk indices, prefetches those chunks, and only then scans them.
+
+  // True when a ball of radius r reaches at most one neighbour block per axis (r < block / 2),
+  // which candidates8() needs.
+  bool small_radius(double r) const { return 2.0 * (r + kEps) < block_size_; }
+
+  // The empty chunk that stands in for a missing block.
+  static constexpr int32_t kNoChunk = 0;
+
+  // The block slots that may hold a point within r of p (r must be small_radius): always 8
+  // slot pointers (the own block, then the 7 neighbours on the near side), where a neighbour
+  // beyond r or in a missing brick points to a slot holding -1. Fewer mispredicted branches
+  // than skipping them; scanning an extra block is harmless (callers test exact distances).
+  void candidates8(float px, float py, float pz, double r, const int32_t** slots) const {
+    static const int32_t kNone = -1;
+    // Per axis: the block, the side of the nearer face (step) and the shrunk squared gap to it.
+    int64_t k[3];
+    int step[3];
+    double g2a[3];
+    const double p[3] = {px, py, pz};
+    for (int a = 0; a < 3; ++a) {
+      k[a] = block_of(p[a]);
+      const double lo = p[a] - double(k[a]) * block_size_, hi = block_size_ - lo;
+      const bool down = lo < hi;
+      step[a] = down ? -1 : 1;
+      const double g = (down ? lo : hi) - kEps;
+      g2a[a] = g > 0.0 ? g * g : 0.0;
+    }
+    const double r2 = (r + kEps) * (r + kEps);
+    const double gx = g2a[0], gy = g2a[1], gz = g2a[2];
+    const double g2m[8] = {0.0, gz, gy, gy + gz, gx, gx + gz, gx + gy, gx + gy + gz};
+    // The brick of each of the 8 blocks, looked up through the cache every time (the same
+    // brick for most of them, so mostly cache hits): no branch on whether a neighbour lies in
+    // the next brick, which would be mispredicted for a third of the rows.
+    const int64_t off = int64_t(1) << 20, mask = (int64_t(1) << 21) - 1;  // as in pack()
+    int64_t part[3][2];
+    int lc[3][2];
+    for (int a = 0; a < 3; ++a) {
+      part[a][0] = ((k[a] >> kBrickBits) + off) & mask;
+      part[a][1] = (((k[a] + step[a]) >> kBrickBits) + off) & mask;
+      lc[a][0] = int(k[a]) & (kBrickSide - 1);
+      lc[a][1] = int(k[a] + step[a]) & (kBrickSide - 1);
+    }
+#pragma GCC unroll 8
+    for (int m = 0; m < 8; ++m) {
+      const int ix = (m >> 2) & 1, iy = (m >> 1) & 1, iz = m & 1;
+      const int32_t brick = find_brick_cached(part[0][ix] << 42 | part[1][iy] << 21 | part[2][iz]);
+      const int local = lc[0][ix] << (2 * kBrickBits) | lc[1][iy] << kBrickBits | lc[2][iz];
+      const bool use = (brick >= 0) & (g2m[m] <= r2);
+      slots[m] = use ? bricks_.row(brick < 0 ? 0 : brick) + local : &kNone;
     }
   }
+
+  const Chunk& chunk(int32_t c) const { return chunks_.item(c); }
+  void prefetch_chunk(int32_t c) const { __builtin_prefetch(&chunks_.item(c)); }
 
   size_t nbytes() const {
     return bricks_.nbytes() + chunks_.nbytes() + table_keys_.capacity() * sizeof(int64_t) +
@@ -157,14 +257,31 @@ class BlockGrid {
   void clear() {
     bricks_.clear();
     chunks_.clear();
+    add_empty_chunk();
     table_keys_.assign(kInitialTable, kEmptyKey);
     table_vals_.assign(kInitialTable, -1);
+    std::fill(cache_keys_, cache_keys_ + (1 << kCacheBits), kEmptyKey);
   }
 
  private:
   static constexpr size_t kInitialTable = 64;
   static constexpr int64_t kEmptyKey = -1;
   static constexpr double kEps = 1e-6;  // metres; guards block bounds against rounding
+
+  // Appends a chunk with no points (all slots at +inf) and returns its index. Chunk 0 is such
+  // a chunk forever, in no block: queries read it in place of a missing block (kNoChunk).
+  int32_t add_empty_chunk() {
+    const int32_t c = static_cast<int32_t>(chunks_.size());
+    Chunk& fresh = *chunks_.push_row();
+    const float inf = std::numeric_limits<float>::infinity();
+    std::fill(fresh.x, fresh.x + Chunk::kCapacity, inf);
+    std::fill(fresh.y, fresh.y + Chunk::kCapacity, inf);
+    std::fill(fresh.z, fresh.z + Chunk::kCapacity, inf);
+    std::fill(fresh.id, fresh.id + Chunk::kCapacity, -1);
+    fresh.count = 0;
+    fresh.next = -1;
+    return c;
+  }
 
   // Head chunk of a block, -1 if the block holds nothing.
   int32_t head_of(int64_t bx, int64_t by, int64_t bz) const {
@@ -238,6 +355,21 @@ class BlockGrid {
     return k;
   }
 
+  // find_brick behind a small direct-mapped cache of bricks found (one multiply and an L1
+  // read instead of the mix and the probe of a table that outgrows L1). Bricks never move and
+  // are only removed by clear(), which empties the cache; absent bricks are not cached. It is
+  // state changed by a const query: used only from integrate(), which mutates anyway.
+  int32_t find_brick_cached(int64_t key) const {
+    const size_t h = size_t((uint64_t(key) * 0x9e3779b97f4a7c15ULL) >> (64 - kCacheBits));
+    if (cache_keys_[h] == key) return cache_vals_[h];
+    const int32_t b = find_brick(key);
+    if (b >= 0) {
+      cache_keys_[h] = key;
+      cache_vals_[h] = b;
+    }
+    return b;
+  }
+
   int32_t find_brick(int64_t key) const {
     const size_t mask = table_keys_.size() - 1;
     for (size_t i = mix(uint64_t(key)) & mask;; i = (i + 1) & mask) {
@@ -281,6 +413,9 @@ class BlockGrid {
   double inv_block_;
   RowStore<int32_t, 4> bricks_;  // one row of 512 chunk heads per brick, 16 bricks a page
   RowStore<Chunk> chunks_;
+  static constexpr int kCacheBits = 8;
+  mutable int64_t cache_keys_[1 << kCacheBits];
+  mutable int32_t cache_vals_[1 << kCacheBits];
   std::vector<int64_t> table_keys_;
   std::vector<int32_t> table_vals_;
 };

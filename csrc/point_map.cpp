@@ -5,6 +5,13 @@
 #include <cstring>
 #include <limits>
 
+#if defined(__SSE2__)
+#include <emmintrin.h>  // SSE2: baseline x86-64
+#endif
+#if defined(__x86_64__) && defined(__GNUC__)
+#include <immintrin.h>  // AVX2, only in functions compiled for it and chosen at run time
+#endif
+
 namespace navfusion {
 namespace {
 
@@ -20,18 +27,84 @@ inline int octant(float ax, float ay, float az, float bx, float by, float bz) {
   return (bx >= ax) << 2 | (by >= ay) << 1 | int(bz >= az);
 }
 
-// Sum of f(0) + ... + f(n - 1) in 4 independent lanes (one SSE register): no serial dependency chain, so the
-// compiler vectorises it (the order of a float sum is immaterial here: values are compared
-// with tolerances, never bit for bit).
+// A chunk's slots seen from p: d2[s] = dist2(p, slot s) (the same float32 operations, no FMA),
+// and (view_chunk) bit s of ge[a] / le[a] = slot coordinate a >= / <= p's, for octants. With
+// SSE2 the 3 slots are one register: x and y are loaded with a neighbouring coordinate in
+// lane 3 (ignored), z from one float earlier and rotated, so no lane computes on a
+// non-coordinate. Elsewhere plain loops.
+inline void chunk_dist2(const Chunk& ch, float px, float py, float pz, float* d2 /* 16-aligned, 4 */) {
+#if defined(__SSE2__)
+  const __m128 dx = _mm_sub_ps(_mm_loadu_ps(ch.x), _mm_set1_ps(px));
+  const __m128 dy = _mm_sub_ps(_mm_loadu_ps(ch.y), _mm_set1_ps(py));
+  const __m128 zr = _mm_loadu_ps(ch.y + Chunk::kCapacity - 1);  // y2 z0 z1 z2
+  const __m128 dz = _mm_sub_ps(_mm_shuffle_ps(zr, zr, _MM_SHUFFLE(0, 3, 2, 1)), _mm_set1_ps(pz));
+  _mm_store_ps(d2, _mm_add_ps(_mm_add_ps(_mm_mul_ps(dx, dx), _mm_mul_ps(dy, dy)), _mm_mul_ps(dz, dz)));
+#else
+  for (int s = 0; s < Chunk::kCapacity; ++s) d2[s] = dist2(px, py, pz, ch.x[s], ch.y[s], ch.z[s]);
+#endif
+}
+struct SlotView {
+  alignas(16) float d2[4];
+  unsigned ge[3], le[3];
+  unsigned in_range;  // bit s: lo2 <= d2[s] <= hi2
+};
+inline void view_chunk(const Chunk& ch, float px, float py, float pz, float lo2, float hi2, SlotView& v) {
+  static_assert(Chunk::kCapacity == 3, "one SSE register per coordinate, lane 3 spare");
+#if defined(__SSE2__)
+  const __m128 PX = _mm_set1_ps(px), PY = _mm_set1_ps(py), PZ = _mm_set1_ps(pz);
+  const __m128 X = _mm_loadu_ps(ch.x), Y = _mm_loadu_ps(ch.y);
+  const __m128 zr = _mm_loadu_ps(ch.y + Chunk::kCapacity - 1);  // y2 z0 z1 z2
+  const __m128 Z = _mm_shuffle_ps(zr, zr, _MM_SHUFFLE(0, 3, 2, 1));
+  const __m128 dx = _mm_sub_ps(X, PX), dy = _mm_sub_ps(Y, PY), dz = _mm_sub_ps(Z, PZ);
+  const __m128 d2 = _mm_add_ps(_mm_add_ps(_mm_mul_ps(dx, dx), _mm_mul_ps(dy, dy)), _mm_mul_ps(dz, dz));
+  _mm_store_ps(v.d2, d2);
+  v.in_range = unsigned(_mm_movemask_ps(_mm_and_ps(_mm_cmpge_ps(d2, _mm_set1_ps(lo2)), _mm_cmple_ps(d2, _mm_set1_ps(hi2)))));
+  v.ge[0] = unsigned(_mm_movemask_ps(_mm_cmpge_ps(X, PX)));
+  v.ge[1] = unsigned(_mm_movemask_ps(_mm_cmpge_ps(Y, PY)));
+  v.ge[2] = unsigned(_mm_movemask_ps(_mm_cmpge_ps(Z, PZ)));
+  v.le[0] = unsigned(_mm_movemask_ps(_mm_cmple_ps(X, PX)));
+  v.le[1] = unsigned(_mm_movemask_ps(_mm_cmple_ps(Y, PY)));
+  v.le[2] = unsigned(_mm_movemask_ps(_mm_cmple_ps(Z, PZ)));
+#else
+  const float p[3] = {px, py, pz};
+  const float* q[3] = {ch.x, ch.y, ch.z};
+  for (int a = 0; a < 3; ++a) v.ge[a] = v.le[a] = 0;
+  v.in_range = 0;
+  for (int s = 0; s < Chunk::kCapacity; ++s) {
+    v.d2[s] = dist2(px, py, pz, ch.x[s], ch.y[s], ch.z[s]);
+    v.in_range |= unsigned(v.d2[s] >= lo2 && v.d2[s] <= hi2) << s;
+    for (int a = 0; a < 3; ++a) {
+      v.ge[a] |= unsigned(q[a][s] >= p[a]) << s;
+      v.le[a] |= unsigned(q[a][s] <= p[a]) << s;
+    }
+  }
+#endif
+}
+
+// Sum of f(0) + ... + f(n - 1) in 8 independent lanes (two SSE registers, or one AVX
+// register in the AVX2 clones below): no serial dependency chain, so the compiler vectorises
+// it (the order of a float sum is immaterial here: values are compared with tolerances, never
+// bit for bit).
 template <class F>
 inline float lane_sum(int n, F&& f) {
-  float a[4] = {0, 0, 0, 0};
+  float a[8] = {0, 0, 0, 0, 0, 0, 0, 0};
   int k = 0;
-  for (; k + 4 <= n; k += 4)
-    for (int l = 0; l < 4; ++l) a[l] += f(k + l);
-  for (; k < n; ++k) a[0] += f(k);
-  return (a[0] + a[1]) + (a[2] + a[3]);
+  for (; k + 8 <= n; k += 8)
+    for (int l = 0; l < 8; ++l) a[l] += f(k + l);
+  for (int l = 0; k < n; ++k, ++l) a[l] += f(k);
+  return ((a[0] + a[4]) + (a[1] + a[5])) + ((a[2] + a[6]) + (a[3] + a[7]));
 }
+
+// The vectorised loops of the consistency refresh are compiled twice, for baseline x86-64
+// (SSE2, what wheels target) and for AVX2, and the loader picks one at run time (GCC
+// target_clones, an ifunc). Neither clone enables FMA, so results only differ in summation
+// order. Elsewhere the attribute is empty.
+#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && !defined(__AVX2__) && \
+    !defined(__SANITIZE_ADDRESS__)
+#define NF_CLONES __attribute__((target_clones("avx2", "default")))
+#else
+#define NF_CLONES
+#endif
 
 // Natural log of a positive normal float, |error| < 2e-6 (float rounding of the exponent
 // term dominates): log(m 2^e) = e ln 2 + 2 atanh(s), s = (m - 1) / (m + 1), m in [1, 2).
@@ -49,9 +122,139 @@ inline float fast_log(float x) {
   return e * 0.693147180559945f + series;
 }
 
-void log_row(const float* __restrict p, float* __restrict lp, int M) {
-  for (int k = 0; k < M; ++k) lp[k] = fast_log(p[k] + PointMap::kLogEps);
+// logp row = log(probs row + 1e-6) for the points idx[0..n).
+NF_CLONES void log_rows(const RowStore<float>& probs, RowStore<float>& logp, const int32_t* idx, size_t n, int M) {
+  constexpr size_t kAhead = 4;  // the rows are scattered: request them early
+  for (size_t s = 0; s < n; ++s) {
+    if (s + kAhead < n) {
+      const float* a = probs.row(idx[s + kAhead]);
+      __builtin_prefetch(a);
+      __builtin_prefetch(a + M - 1);
+      float* b = logp.row(idx[s + kAhead]);
+      __builtin_prefetch(b, 1);
+      __builtin_prefetch(b + M - 1, 1);
+    }
+    const float* __restrict p = probs.row(idx[s]);
+    float* __restrict lp = logp.row(idx[s]);
+    for (int k = 0; k < M; ++k) lp[k] = fast_log(p[k] + PointMap::kLogEps);
+  }
 }
+
+// out[i] = max over the links j of i of KL(p_i || p_j) (0 without links) for i in idx[0..n).
+NF_CLONES void kl_rows(const RowStore<float>& probs, const RowStore<float>& logp, const RowStore<int32_t>& links,
+                       const int32_t* idx, size_t n, int M, RowStore<float>& out) {
+  // The rows are scattered in memory, so they are requested early, in two stages: the point's
+  // own rows (links, probs, log-probs) kFar places ahead, the log-prob rows of its links
+  // kNear places ahead (its link row has arrived by then). A row of M floats is not aligned
+  // to a cache line: both ends are requested.
+  constexpr size_t kFar = 8, kNear = 4;
+  auto both_ends = [M](const float* row) {
+    __builtin_prefetch(row);
+    __builtin_prefetch(row + M - 1);
+  };
+  for (size_t s = 0; s < n; ++s) {
+    if (s + kFar < n) {
+      const int32_t a = idx[s + kFar];
+      __builtin_prefetch(links.row(a));
+      both_ends(probs.row(a));
+      both_ends(logp.row(a));
+    }
+    if (s + kNear < n) {
+      const int32_t* la = links.row(idx[s + kNear]);
+      for (int o = 0; o < PointMap::kOctants; ++o)
+        if (la[o] >= 0) both_ends(logp.row(la[o]));
+    }
+    const int32_t i = idx[s];
+    const float* p = probs.row(i);
+    const float* lp = logp.row(i);
+    const float self = lane_sum(M, [p, lp](int k) { return p[k] * lp[k]; });
+    float best = 0.0f;
+    bool any = false;
+    const int32_t* L = links.row(i);
+    for (int o = 0; o < PointMap::kOctants; ++o) {
+      const int32_t j = L[o];
+      if (j < 0) continue;
+      const float* lq = logp.row(j);
+      const float kl = self - lane_sum(M, [p, lq](int k) { return p[k] * lq[k]; });
+      if (!any || kl > best) best = kl;
+      any = true;
+    }
+    out[i] = best;
+  }
+}
+
+#if defined(__x86_64__) && defined(__GNUC__)
+#define NF_HAVE_AVX2_KL 1
+// kl_rows for AVX2 machines, chosen at run time (the wheel's baseline is SSE2): the 8
+// neighbour dot products of a point are accumulated in 8 registers and reduced together with
+// a horizontal-add tree, and the row tail (M % 8 classes) is read with a masked load, so a
+// point costs about 3 loads and 3 multiply-adds per row instead of a scalar tail and a
+// reduction per link. Same sums up to the order of the additions.
+// 8 lanes of partial sums of a[k] * b[k], k < 8 * full + tail.
+__attribute__((target("avx2"))) inline __m256 dot8(const float* a, const float* b, int full, int tail, __m256i tmask) {
+  __m256 acc = _mm256_setzero_ps();
+  for (int k = 0; k < full; ++k)
+    acc = _mm256_add_ps(acc, _mm256_mul_ps(_mm256_loadu_ps(a + 8 * k), _mm256_loadu_ps(b + 8 * k)));
+  if (tail)
+    acc = _mm256_add_ps(acc, _mm256_mul_ps(_mm256_maskload_ps(a + 8 * full, tmask), _mm256_maskload_ps(b + 8 * full, tmask)));
+  return acc;
+}
+
+__attribute__((target("avx2"))) void kl_rows_avx2(const RowStore<float>& probs, const RowStore<float>& logp,
+                                                  const RowStore<int32_t>& links, const int32_t* idx, size_t n,
+                                                  int M, RowStore<float>& out) {
+  const int full = M / 8, tail = M % 8;
+  alignas(32) int32_t mask_bits[8];
+  for (int l = 0; l < 8; ++l) mask_bits[l] = l < tail ? -1 : 0;
+  const __m256i tmask = _mm256_load_si256(reinterpret_cast<const __m256i*>(mask_bits));
+  constexpr size_t kFar = 8, kNear = 4;
+  for (size_t s = 0; s < n; ++s) {
+    if (s + kFar < n) {
+      const int32_t a = idx[s + kFar];
+      __builtin_prefetch(links.row(a));
+      __builtin_prefetch(probs.row(a));
+      __builtin_prefetch(probs.row(a) + M - 1);
+      __builtin_prefetch(logp.row(a));
+      __builtin_prefetch(logp.row(a) + M - 1);
+    }
+    if (s + kNear < n) {
+      const int32_t* la = links.row(idx[s + kNear]);
+      for (int o = 0; o < PointMap::kOctants; ++o)
+        if (la[o] >= 0) {
+          __builtin_prefetch(logp.row(la[o]));
+          __builtin_prefetch(logp.row(la[o]) + M - 1);
+        }
+    }
+    const int32_t i = idx[s];
+    const float* p = probs.row(i);
+    const float* lp = logp.row(i);
+    const int32_t* L = links.row(i);
+    __m256 acc[PointMap::kOctants];
+    alignas(32) int32_t valid_bits[PointMap::kOctants];
+    for (int o = 0; o < PointMap::kOctants; ++o) {
+      const int32_t j = L[o];
+      valid_bits[o] = j >= 0 ? -1 : 0;
+      acc[o] = dot8(p, j >= 0 ? logp.row(j) : lp, full, tail, tmask);  // a missing link: masked out below
+    }
+    const __m256 self_v = dot8(p, lp, full, tail, tmask);
+    __m128 sh = _mm_add_ps(_mm256_castps256_ps128(self_v), _mm256_extractf128_ps(self_v, 1));
+    sh = _mm_add_ps(sh, _mm_movehl_ps(sh, sh));
+    sh = _mm_add_ss(sh, _mm_shuffle_ps(sh, sh, 1));
+    const float self = _mm_cvtss_f32(sh);
+    // sums[o] = total of acc[o]: hadd tree, then the two 128-bit halves added.
+    const __m256 t0 = _mm256_hadd_ps(_mm256_hadd_ps(acc[0], acc[1]), _mm256_hadd_ps(acc[2], acc[3]));
+    const __m256 t1 = _mm256_hadd_ps(_mm256_hadd_ps(acc[4], acc[5]), _mm256_hadd_ps(acc[6], acc[7]));
+    const __m256 sums = _mm256_add_ps(_mm256_permute2f128_ps(t0, t1, 0x20), _mm256_permute2f128_ps(t0, t1, 0x31));
+    const __m256 kl = _mm256_sub_ps(_mm256_set1_ps(self), sums);
+    const __m256 valid = _mm256_castsi256_ps(_mm256_load_si256(reinterpret_cast<const __m256i*>(valid_bits)));
+    alignas(32) float klv[8];
+    _mm256_store_ps(klv, _mm256_blendv_ps(_mm256_set1_ps(-std::numeric_limits<float>::infinity()), kl, valid));
+    float best = klv[0];
+    for (int o = 1; o < 8; ++o) best = klv[o] > best ? klv[o] : best;
+    out[i] = best == -std::numeric_limits<float>::infinity() ? 0.0f : best;
+  }
+}
+#endif
 
 inline float square32(double r) {
   const float f = static_cast<float>(r);
@@ -92,7 +295,8 @@ constexpr double kMaxCoordinate = 1.0e5;
 
 PointMap::PointMap(const PointMapConfig& c)
     : cfg_(c), M_(c.num_classes), grid_(c.block_size), xyz_(3), probs_(c.num_classes),
-      logp_(c.num_classes), links_(kOctants), consistency_(1), flags_(1) {
+      logp_(c.num_classes), links_(kOctants), consistency_(1), flags_(1),
+      call_head_(kCallBuckets, -1) {
   if (c.num_classes < 1 || c.num_classes > 4096)
     throw InputError("num_classes must be in [1, 4096], got " + std::to_string(c.num_classes));
   if (!(c.block_size > 0.0) || !std::isfinite(c.block_size))
@@ -109,39 +313,37 @@ PointMap::PointMap(const PointMapConfig& c)
   merge2_ = square32(c.merge_radius);
   link_lo2_ = square32(c.link_radius_min);
   link_hi2_ = square32(c.link_radius_max);
+  // Cells a little over twice the merge radius: a merge ball meets at most 2 cells per axis.
+  call_cell_ = 2.0 * (c.merge_radius + 1e-6) * 1.001;
 }
 
-void PointMap::validate(const float* points, const float* probs, int64_t n) const {
+void PointMap::validate(const float* points, const float* probs, int64_t n, float* inv_sum) const {
   if (n < 0) throw InputError("negative number of points");
-  // Fast path on the bit patterns (integer max reductions vectorise, float ones do not):
-  // |coordinate| <= 1e5 and probabilities in [0, FLT_MAX / 4096] compare as unsigned integers
-  // (negative values, NaN and inf compare above), a row with a positive value has a positive
-  // signed maximum. Only when something fails does the slow pass below run, to name the row
-  // (or to accept -0.0).
+  // Fast path: one branch-free pass over each whole array (comparisons vectorise): every
+  // |coordinate| <= 1e5 and every probability in [0, FLT_MAX / 4096] (NaN fails both
+  // comparisons; -0.0 passes, as it should). Then every row sum is finite, and it is positive
+  // exactly when the row has a positive value; the sums are kept (inv_sum[r] = 1 / sum) for
+  // the normalisation. Only when something fails does the slow pass below run, to name the
+  // row.
   const float lim = static_cast<float>(kMaxCoordinate);
   const float vmax = std::numeric_limits<float>::max() / 4096;
-  auto bits = [](const float* v) {
-    uint32_t b;
-    std::memcpy(&b, v, sizeof b);
-    return b;
-  };
-  uint32_t worst_xyz = 0, worst_prob = 0;
-  for (int64_t i = 0; i < n * 3; ++i) {
-    const uint32_t b = bits(points + i) & 0x7fffffffu;
-    worst_xyz = b > worst_xyz ? b : worst_xyz;
+  int bad = 0;
+  for (int64_t i = 0; i < n * 3; ++i) bad |= int(!(std::fabs(points[i]) <= lim));
+  // The input is usually not in cache yet: it streams in, requested 1 KB ahead.
+  for (int64_t base = 0; base < n * M_; base += 16) {
+    __builtin_prefetch(probs + base + 256);
+    const int64_t end = std::min(base + 16, n * M_);
+    for (int64_t i = base; i < end; ++i) bad |= int(!(probs[i] >= 0.0f)) | int(probs[i] > vmax);
   }
-  bool ok = worst_xyz <= bits(&lim);
-  for (int64_t r = 0; r < n && ok; ++r) {
+  bool ok = bad == 0;
+  bool all_positive = true;
+  for (int64_t r = 0; r < n; ++r) {
     const float* p = probs + r * M_;
-    int32_t best = 0;
-    for (int k = 0; k < M_; ++k) {
-      const uint32_t b = bits(p + k);
-      worst_prob = b > worst_prob ? b : worst_prob;
-      best = int32_t(b) > best ? int32_t(b) : best;
-    }
-    ok = best > 0;
+    const float sum = lane_sum(M_, [p](int k) { return p[k]; });
+    all_positive &= sum > 0.0f;
+    if (inv_sum) inv_sum[r] = 1.0f / sum;
   }
-  ok = ok && worst_prob <= bits(&vmax);
+  ok = ok && all_positive;
   if (ok) return;
   for (int64_t r = 0; r < n; ++r) {
     for (int a = 0; a < 3; ++a) {
@@ -184,61 +386,176 @@ int32_t PointMap::nearest_within_merge(float px, float py, float pz) const {
   return best;
 }
 
-int64_t PointMap::count_inserts(const float* points, int64_t n) const {
-  // A read-only replay: which rows would be appended (fused neither into the map nor into an
-  // earlier appended row of this call)?
-  BlockGrid fresh(cfg_.block_size);
-  int64_t count = 0;
+void PointMap::nearest_stored(const float* points, int64_t n, int32_t* best_out, float* d2_out) const {
+  // The nearest stored point (d2 < merge2, ties to the lowest index) of every row, against the
+  // map as it is: rows do not depend on each other here, so their memory reads are batched:
+  // all block slots of a batch are requested, then all head chunks, then the chunks are
+  // scanned (nearest first, pruned by the shrinking bound, as nearest_within_merge).
+  const double r = cfg_.merge_radius;
+  if (!grid_.small_radius(r)) {
+    for (int64_t i = 0; i < n; ++i) {
+      best_out[i] = nearest_within_merge(points[i * 3], points[i * 3 + 1], points[i * 3 + 2]);
+      if (best_out[i] >= 0) {
+        const float* q = xyz_.row(best_out[i]);
+        d2_out[i] = dist2(points[i * 3], points[i * 3 + 1], points[i * 3 + 2], q[0], q[1], q[2]);
+      } else {
+        d2_out[i] = merge2_;
+      }
+    }
+    return;
+  }
+  constexpr int kBatch = 32;
+  const int32_t* slots[kBatch][8];
+  const Chunk* heads[kBatch][8];
+  for (int64_t base = 0; base < n; base += kBatch) {
+    const int m = int(std::min<int64_t>(kBatch, n - base));
+    for (int b = 0; b < m; ++b) {
+      const float* p = points + (base + b) * 3;
+      grid_.candidates8(p[0], p[1], p[2], r, slots[b]);
+      for (int c = 0; c < 8; ++c) __builtin_prefetch(slots[b][c]);
+    }
+    for (int b = 0; b < m; ++b)
+      for (int c = 0; c < 8; ++c) {
+        const int32_t h = *slots[b][c];
+        heads[b][c] = &grid_.chunk(h < 0 ? BlockGrid::kNoChunk : h);
+        __builtin_prefetch(heads[b][c]);
+      }
+    for (int b = 0; b < m; ++b) {
+      const float* p = points + (base + b) * 3;
+      const float px = p[0], py = p[1], pz = p[2];
+      // The minimum of (d2, index) as one 64-bit key: d2 >= 0, so its float bits order like
+      // the values, and the index breaks ties. Starting at (merge2, 0), a point at exactly
+      // merge2 never wins (strictly closer only); unused slots are at +inf.
+      auto key_of = [](float d2, int32_t j) {
+        uint32_t bits;
+        std::memcpy(&bits, &d2, sizeof bits);
+        return uint64_t(bits) << 32 | uint32_t(j);
+      };
+      const uint64_t none = key_of(merge2_, 0);
+      uint64_t best = none;
+      auto scan = [&](const Chunk& ch) {
+        alignas(16) float d2[4];
+        chunk_dist2(ch, px, py, pz, d2);
+        for (int s = 0; s < Chunk::kCapacity; ++s) {
+          const uint64_t key = key_of(d2[s], ch.id[s]);
+          best = key < best ? key : best;
+        }
+      };
+      // Every candidate's head chunk (the empty chunk for none), then the rare longer chains.
+#pragma GCC unroll 8
+      for (int c = 0; c < 8; ++c) scan(*heads[b][c]);
+      for (int c = 0; c < 8; ++c)
+        for (int32_t h = heads[b][c]->next; h >= 0; h = grid_.chunk(h).next) scan(grid_.chunk(h));
+      const bool found = best != none;
+      const uint32_t bits = uint32_t(best >> 32);
+      float best_d2;
+      std::memcpy(&best_d2, &bits, sizeof best_d2);
+      best_out[base + b] = found ? int32_t(uint32_t(best)) : -1;
+      d2_out[base + b] = found ? best_d2 : merge2_;
+    }
+  }
+}
+
+int64_t PointMap::resolve_within_call(const float* points, int64_t n, int32_t* target, const float* target_d2) {
+  // Rows in order: row r also sees the points appended by rows before it in this call (their
+  // ids follow every stored id). target[r] becomes the fuse target, or -1 for an append.
+  // Those points are few, so they live in a small hash of cells of side call_cell_ (> 2 merge
+  // radii: the merge ball of a row meets at most 2 cells per axis). Returns the appends.
+  const int32_t first_new = static_cast<int32_t>(size());
+  const double re = cfg_.merge_radius + 1e-6;
+  const double inv = 1.0 / call_cell_;
+  auto cell = [inv](double v) {
+    const double q = v * inv;
+    const int64_t t = static_cast<int64_t>(q);
+    return t - (q < double(t));
+  };
+  auto bucket = [](int64_t cx, int64_t cy, int64_t cz) {
+    uint64_t k = uint64_t(cx) * 0x9e3779b97f4a7c15ULL ^ uint64_t(cy) * 0xc2b2ae3d27d4eb4fULL ^
+                 uint64_t(cz) * 0x165667b19e3779f9ULL;
+    k ^= k >> 29;
+    return int(k & (kCallBuckets - 1));
+  };
+  for (int bkt : call_touched_) call_head_[bkt] = -1;  // left over only if a call threw
+  call_touched_.clear();
+  call_next_.clear();
+  call_xyz_.clear();
+  int32_t added = 0;
   for (int64_t r = 0; r < n; ++r) {
     const float px = points[r * 3], py = points[r * 3 + 1], pz = points[r * 3 + 2];
-    if (nearest_within_merge(px, py, pz) >= 0) continue;
-    bool near_fresh = false;
-    fresh.for_each_in_radius(px, py, pz, cfg_.merge_radius, [&](int32_t, float qx, float qy, float qz) {
-      near_fresh = near_fresh || dist2(px, py, pz, qx, qy, qz) < merge2_;
-    });
-    if (near_fresh) continue;
-    fresh.insert(static_cast<int32_t>(count++), px, py, pz);
+    int32_t best = target[r];
+    float best_d2 = target_d2[r];
+    if (added > 0) {
+      const int64_t x0 = cell(px - re), x1 = cell(px + re), y0 = cell(py - re), y1 = cell(py + re),
+                    z0 = cell(pz - re), z1 = cell(pz + re);
+      for (int64_t cx = x0; cx <= x1; ++cx)
+        for (int64_t cy = y0; cy <= y1; ++cy)
+          for (int64_t cz = z0; cz <= z1; ++cz)
+            for (int32_t e = call_head_[bucket(cx, cy, cz)]; e >= 0; e = call_next_[e]) {
+              const float* q = &call_xyz_[size_t(e) * 3];
+              const float d2 = dist2(px, py, pz, q[0], q[1], q[2]);
+              const int32_t j = first_new + e;
+              if (d2 < best_d2 || (d2 == best_d2 && best >= 0 && j < best)) {
+                best_d2 = d2;
+                best = j;
+              }
+            }
+    }
+    target[r] = best;
+    if (best >= 0) continue;
+    const int bkt = bucket(cell(px), cell(py), cell(pz));
+    if (call_head_[bkt] < 0) call_touched_.push_back(bkt);
+    call_next_.push_back(call_head_[bkt]);
+    call_head_[bkt] = added++;
+    call_xyz_.push_back(px);
+    call_xyz_.push_back(py);
+    call_xyz_.push_back(pz);
   }
-  return count;
+  for (int bkt : call_touched_) call_head_[bkt] = -1;
+  call_touched_.clear();
+  return added;
 }
 
 IntegrateStats PointMap::integrate(const float* points, const float* probs, int64_t n) {
-  validate(points, probs, n);
-  if (size() + n > cfg_.max_points) {
-    const int64_t would = count_inserts(points, n);
-    if (size() + would > cfg_.max_points)
-      throw CapacityError("integrate would store " + std::to_string(size() + would) +
-                          " points, more than max_points = " + std::to_string(cfg_.max_points));
-  }
+  // Exact and in row order, in four phases:
+  // 1. the nearest stored point of every row against the map before the call (rows are
+  //    independent here, so memory reads of many rows overlap);
+  // 2. rows in order against the points appended earlier in the same call (positions never
+  //    move, so these are the only points phase 1 missed): fuse target or append;
+  // 3. fusions and appends in row order (fusion into one point does not commute);
+  // 4. links of the new points: every link is the lexicographic minimum of (d2, index) over
+  //    its candidates, so the order of the updates does not matter.
+  // Phases 1-2 change nothing, so bad input and capacity are refused before any change.
+  inv_sum_.resize(size_t(n));
+  validate(points, probs, n, inv_sum_.data());
+  target_.resize(size_t(n));
+  target_d2_.resize(size_t(n));
+  nearest_stored(points, n, target_.data(), target_d2_.data());
+  const int64_t would = resolve_within_call(points, n, target_.data(), target_d2_.data());
+  if (size() + would > cfg_.max_points)
+    throw CapacityError("integrate would store " + std::to_string(size() + would) +
+                        " points, more than max_points = " + std::to_string(cfg_.max_points));
+  const int32_t first_new = static_cast<int32_t>(size());
   IntegrateStats stats;
+  stats.inserted = would;
+  stats.fused = n - would;
   std::vector<float> p(M_);
-  // The own block of row r + 8 is requested, and its head chunk for row r + 4, while row r is
-  // processed: the chunk is usually where the nearest point lives.
-  constexpr int64_t kAhead = 8;
-  for (int64_t r = 0; r < std::min(n, kAhead); ++r)
-    grid_.prefetch(points[r * 3], points[r * 3 + 1], points[r * 3 + 2], 0);
+  constexpr int64_t kAhead = 4;  // fuse targets are known: request their rows early
   for (int64_t r = 0; r < n; ++r) {
-    if (r + kAhead < n) {
-      const float* a = points + (r + kAhead) * 3;
-      grid_.prefetch(a[0], a[1], a[2], 0);
-    }
-    if (r + kAhead / 2 < n) {
-      const float* a = points + (r + kAhead / 2) * 3;
-      grid_.prefetch(a[0], a[1], a[2], 1);
+    if (r + kAhead < n && target_[r + kAhead] >= 0 && target_[r + kAhead] < first_new) {
+      const float* row = probs_.row(target_[r + kAhead]);
+      __builtin_prefetch(row);
+      __builtin_prefetch(row + M_ - 1);
     }
     const float* in = probs + r * M_;
-    const float inv = 1.0f / lane_sum(M_, [in](int k) { return in[k]; });
+    const float inv = inv_sum_[r];
     for (int k = 0; k < M_; ++k) p[k] = in[k] * inv;
-    const float px = points[r * 3], py = points[r * 3 + 1], pz = points[r * 3 + 2];
-    const int32_t q = nearest_within_merge(px, py, pz);
-    if (q >= 0) {
-      fuse_into(q, p.data());
-      ++stats.fused;
+    if (target_[r] >= 0) {
+      fuse_into(target_[r], p.data());
     } else {
-      link_new_point(append(px, py, pz, p.data()));
-      ++stats.inserted;
+      append(points[r * 3], points[r * 3 + 1], points[r * 3 + 2], p.data());
     }
   }
+  link_new_points(first_new, static_cast<int32_t>(size()));
   return stats;
 }
 
@@ -287,13 +604,18 @@ void PointMap::insert_unmerged(const float* points, const float* probs, int64_t 
     if (std::fabs(sum - 1.0) > 1e-3)
       throw InputError("probs[" + std::to_string(r) + "] sums to " + std::to_string(sum) + ", not 1");
   }
-  // On a broken precondition the map is left partly filled: load() only uses a fresh map.
+  // On a broken precondition the map is left partly filled (its links exact): load() only
+  // uses a fresh map.
+  const int32_t first_new = static_cast<int32_t>(size());
   for (int64_t r = 0; r < n; ++r) {
     const float px = points[r * 3], py = points[r * 3 + 1], pz = points[r * 3 + 2];
-    if (nearest_within_merge(px, py, pz) >= 0)
+    if (nearest_within_merge(px, py, pz) >= 0) {
+      link_new_points(first_new, static_cast<int32_t>(size()));
       throw InputError("points[" + std::to_string(r) + "] lies within merge_radius of an earlier point");
-    link_new_point(append(px, py, pz, probs + r * M_));
+    }
+    append(px, py, pz, probs + r * M_);
   }
+  link_new_points(first_new, static_cast<int32_t>(size()));
 }
 
 void PointMap::fuse_into(int32_t q, const float* p) {
@@ -302,12 +624,17 @@ void PointMap::fuse_into(int32_t q, const float* p) {
   float fused[4096];
   for (int k = 0; k < M_; ++k) fused[k] = s[k] > p[k] ? s[k] : p[k];
   const float inv = 1.0f / lane_sum(M_, [&fused](int k) { return fused[k]; });
-  bool changed = false;
+  // Changed bits (not values, so the loop vectorises; a -0.0 for 0.0 only costs a refresh).
+  uint32_t diff = 0;
   for (int k = 0; k < M_; ++k) {
     const float v = fused[k] * inv;
-    changed |= v != s[k];
+    uint32_t a, b;
+    std::memcpy(&a, &v, sizeof a);
+    std::memcpy(&b, &s[k], sizeof b);
+    diff |= a ^ b;
     s[k] = v;
   }
+  const bool changed = diff != 0;
   // Unchanged probabilities (e.g. the same one-hot label again) leave the KL cache valid.
   if (changed && !(flags_[q] & kProbsChanged)) {
     flags_[q] |= kProbsChanged;
@@ -340,88 +667,137 @@ void PointMap::mark_links_dirty(int32_t j) {
   }
 }
 
-void PointMap::link_new_point(int32_t i) {
-  const float* pi = xyz_.row(i);
-  const float px = pi[0], py = pi[1], pz = pi[2];
-  float best_d2[kOctants];
-  int32_t best[kOctants];
-  std::fill(best_d2, best_d2 + kOctants, std::numeric_limits<float>::infinity());
-  std::fill(best, best + kOctants, -1);
-  grid_.for_each_in_radius(px, py, pz, cfg_.link_radius_max, [&](int32_t j, float qx, float qy, float qz) {
-    if (j == i) return;
-    const float d2 = dist2(px, py, pz, qx, qy, qz);
-    if (d2 < link_lo2_ || d2 > link_hi2_) return;
-    const int o = octant(px, py, pz, qx, qy, qz);
-    if (d2 < best_d2[o] || (d2 == best_d2[o] && j < best[o])) {
-      best_d2[o] = d2;
-      best[o] = j;
+void PointMap::link_new_points(int32_t first, int32_t end) {
+  // Links of the new points [first, end) and their effect on the older points' links. A link
+  // is the minimum of (d2, index) over the points in its octant and distance range, so each
+  // new point i takes the minimum over everything it finds (old and new points alike) for its
+  // own row, and offers itself to every old point it finds; a new point's row is left to its
+  // own search. The order of the new points does not matter.
+  for (int32_t i = first; i < end; ++i) {
+    const float* pi = xyz_.row(i);
+    const float px = pi[0], py = pi[1], pz = pi[2];
+    // Stages, so that the scattered reads of many neighbours are in flight together:
+    // 1. the points in the link range, from the chunks, without branching per slot: the
+    //    distances and both octants of a chunk's 3 slots in SSE registers (lane 3 ignored),
+    //    each slot written as a candidate and kept (n advances) only when in range and not i;
+    size_t n = 0;
+    SlotView v;
+    grid_.for_each_chunk_in_radius(px, py, pz, cfg_.link_radius_max, [&](const Chunk& ch) {
+      view_chunk(ch, px, py, pz, link_lo2_, link_hi2_, v);
+      if (cand_.size() < n + Chunk::kCapacity) cand_.resize(2 * (n + Chunk::kCapacity));
+      for (int s = 0; s < Chunk::kCapacity; ++s) {
+        Candidate& c = cand_[n];
+        c.j = ch.id[s];
+        c.d2 = v.d2[s];
+        c.qx = ch.x[s];
+        c.qy = ch.y[s];
+        c.qz = ch.z[s];
+        // Octant of the slot seen from i (coordinates >= i's) and of i seen from the slot (<=).
+        c.o = int(((v.ge[0] >> s) & 1) << 2 | ((v.ge[1] >> s) & 1) << 1 | ((v.ge[2] >> s) & 1));
+        c.oj = int(((v.le[0] >> s) & 1) << 2 | ((v.le[1] >> s) & 1) << 1 | ((v.le[2] >> s) & 1));
+        n += ((v.in_range >> s) & 1) & unsigned(ch.id[s] != i);
+      }
+    });
+    // 2. i's own links: per octant the minimum of (d2, index) as one 64-bit key (d2 >= 0
+    //    orders like its bits), without branches; the old neighbours' link rows are requested;
+    uint64_t own_key[kOctants];
+    std::fill(own_key, own_key + kOctants, ~uint64_t(0));
+    for (size_t k = 0; k < n; ++k) {
+      const Candidate& c = cand_[k];
+      uint32_t bits;
+      std::memcpy(&bits, &c.d2, sizeof bits);
+      const uint64_t key = uint64_t(bits) << 32 | uint32_t(c.j);
+      own_key[c.o] = key < own_key[c.o] ? key : own_key[c.o];
+      if (c.j < first) __builtin_prefetch(links_.row(c.j) + c.oj);
     }
-    // Is the new point i nearer to j than j's current link in i's octant? i has the highest
-    // index, so it wins only when strictly nearer.
-    int32_t& lj = links_.row(j)[octant(qx, qy, qz, px, py, pz)];
-    if (lj >= 0) {
-      const float* pk = xyz_.row(lj);
-      if (!(d2 < dist2(qx, qy, qz, pk[0], pk[1], pk[2]))) return;
+    int32_t own[kOctants];
+    for (int o = 0; o < kOctants; ++o) own[o] = own_key[o] == ~uint64_t(0) ? -1 : int32_t(uint32_t(own_key[o]));
+    // 3. each old neighbour's link in i's octant, whose position is requested;
+    for (size_t k = 0; k < n; ++k) {
+      Candidate& c = cand_[k];
+      if (c.j >= first) continue;
+      c.cur = links_.row(c.j)[c.oj];
+      if (c.cur >= 0) __builtin_prefetch(xyz_.row(c.cur));
     }
-    lj = i;
-    mark_links_dirty(j);
-  });
-  std::copy(best, best + kOctants, links_.row(i));
-}
-
-float PointMap::kl_max(int64_t i) const {
-  const float* p = probs_.row(i);
-  const float* lp = logp_.row(i);
-  const float self = lane_sum(M_, [p, lp](int k) { return p[k] * lp[k]; });
-  float best = 0.0f;
-  bool any = false;
-  const int32_t* L = links_.row(i);
-  for (int o = 0; o < kOctants; ++o) {
-    const int32_t j = L[o];
-    if (j < 0) continue;
-    const float* lq = logp_.row(j);
-    const float kl = self - lane_sum(M_, [p, lq](int k) { return p[k] * lq[k]; });
-    if (!any || kl > best) best = kl;
-    any = true;
+    // 4. is i nearer to the old neighbour j than that link (ties: the lower index)?
+    for (size_t k = 0; k < n; ++k) {
+      const Candidate& c = cand_[k];
+      if (c.j >= first) continue;
+      if (c.cur >= 0) {
+        const float* pk = xyz_.row(c.cur);
+        const float cur_d2 = dist2(c.qx, c.qy, c.qz, pk[0], pk[1], pk[2]);
+        if (c.d2 > cur_d2 || (c.d2 == cur_d2 && !(i < c.cur))) continue;
+      }
+      links_.row(c.j)[c.oj] = i;
+      mark_links_dirty(c.j);
+    }
+    std::copy(own, own + kOctants, links_.row(i));
   }
-  return best;
 }
 
+#ifdef NF_PROFILE
+}  // namespace navfusion
+#include <chrono>
+#include <cstdio>
+namespace navfusion {
+static double g_t[4]; static long g_n[4];
+static double nowt() { return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count(); }
+struct ProfPrint { ~ProfPrint() { fprintf(stderr, "refreshes %ld: log %.3f ms (%ld rows) scan %.3f ms kl %.3f ms (%ld stale) per refresh\n", g_n[0], g_t[0]/g_n[0]*1e3, g_n[1]/g_n[0], g_t[1]/g_n[0]*1e3, g_t[2]/g_n[0]*1e3, g_n[2]/g_n[0]); } } g_pp;
+#define PROF(k) do { double t_ = nowt(); g_t[k] += t_ - t_last; t_last = t_; } while (0)
+#else
+#define PROF(k) do {} while (0)
+#endif
 void PointMap::refresh_consistency() {
   if (!consistency_dirty()) return;
-  for (int32_t i : dirty_probs_) log_row(probs_.row(i), logp_.row(i), M_);
+#ifdef NF_PROFILE
+  double t_last = nowt(); g_n[0]++; g_n[1] += dirty_probs_.size();
+#endif
+  log_rows(probs_, logp_, dirty_probs_.data(), dirty_probs_.size(), M_);
+  PROF(0);
   const int64_t P = size();
   // A point's KL is stale if its probabilities or links changed, or if the probabilities of a
   // point it links to changed. Links are not symmetric, so the last case needs a scan of all
-  // links against a bitmap of the changed points (P / 8 bytes: stays in cache). The scan is
-  // branch-free: a missing link (-1) reads bit P, which is never set.
-  std::vector<uint64_t> changed(P / 64 + 1, 0);
-  for (int32_t i : dirty_probs_) changed[i >> 6] |= uint64_t(1) << (i & 63);
-  stale_.clear();
+  // links against a map of the changed points: changed[j + 1] = 1 for a point j whose probabilities changed; changed[0] (no link, -1)
+  // stays 0. One byte per point (P bytes stay in L2) and no shifts: a plain load per link.
+  // Scratch that grows with the map (by an eighth at a time, not doubling: it counts in nbytes).
+  if (changed_.capacity() < size_t(P) + 1) changed_.reserve(size_t(P) + size_t(P) / 8 + 64);
+  changed_.assign(size_t(P) + 1, 0);
+  for (int32_t i : dirty_probs_) changed_[size_t(i) + 1] = 1;
+  const uint8_t* C = changed_.data() + 1;
+  if (stale_.size() < size_t(P) + 1) {
+    stale_.reserve(size_t(P) + size_t(P) / 8 + 64);
+    stale_.resize(size_t(P) + 1);
+  }
+  int32_t* out = stale_.data();
+  size_t count = 0;
   for (int64_t base = 0; base < P; base += RowStore<int32_t>::kRows) {
     const int32_t* L = links_.row(base);
     const uint8_t* F = &flags_[base];
     const int64_t rows = std::min<int64_t>(RowStore<int32_t>::kRows, P - base);
     for (int64_t r = 0; r < rows; ++r) {
-      uint64_t stale = F[r];
-      for (int o = 0; o < kOctants; ++o) {
-        const uint32_t j = std::min(uint32_t(L[r * kOctants + o]), uint32_t(P));
-        stale |= changed[j >> 6] >> (j & 63) & 1;
-      }
-      if (stale) stale_.push_back(int32_t(base + r));
+      const int32_t* l = L + r * kOctants;
+      const unsigned stale = F[r] | C[l[0]] | C[l[1]] | C[l[2]] | C[l[3]] | C[l[4]] | C[l[5]] |
+                             C[l[6]] | C[l[7]];
+      // Branch-free append (about one point in seven is stale: a branch would mispredict).
+      out[count] = int32_t(base + r);
+      count += stale != 0;
     }
   }
-  // KL of the stale points; the log-prob rows of the links of a point a few places ahead are
-  // requested early because they are scattered in memory.
-  constexpr size_t kAhead = 4;
-  for (size_t s = 0; s < stale_.size(); ++s) {
-    if (s + kAhead < stale_.size()) {
-      const int32_t* la = links_.row(stale_[s + kAhead]);
-      for (int o = 0; o < kOctants; ++o)
-        if (la[o] >= 0) __builtin_prefetch(logp_.row(la[o]));
-    }
-    consistency_[stale_[s]] = kl_max(stale_[s]);
+  PROF(1);
+#ifdef NF_HAVE_AVX2_KL
+  static const bool avx2 = __builtin_cpu_supports("avx2");
+  if (avx2) {
+    kl_rows_avx2(probs_, logp_, links_, stale_.data(), count, M_, consistency_);
+  } else {
+    kl_rows(probs_, logp_, links_, stale_.data(), count, M_, consistency_);
   }
+#else
+  kl_rows(probs_, logp_, links_, stale_.data(), count, M_, consistency_);
+#endif
+  PROF(2);
+#ifdef NF_PROFILE
+  g_n[2] += count;
+#endif
   for (int32_t i : dirty_probs_) flags_[i] = 0;
   for (int32_t i : dirty_links_) flags_[i] = 0;
   dirty_probs_.clear();
@@ -521,9 +897,16 @@ void PointMap::sample(int64_t k, uint64_t seed, float* out) {
 }
 
 size_t PointMap::nbytes() const {
-  return xyz_.nbytes() + probs_.nbytes() + logp_.nbytes() + links_.nbytes() + consistency_.nbytes() +
-         flags_.nbytes() + (dirty_probs_.capacity() + dirty_links_.capacity()) * sizeof(int32_t) +
-         grid_.nbytes() + sizeof(*this);
+  // Scratch buffers that persist between calls count too (the refresh's stale list and
+  // changed map are O(P)).
+  const size_t scratch = (stale_.capacity() + target_.capacity() + call_head_.capacity() +
+                          call_next_.capacity() + call_touched_.capacity()) * sizeof(int32_t) +
+                         (target_d2_.capacity() + inv_sum_.capacity() + call_xyz_.capacity()) * sizeof(float) +
+                         changed_.capacity() + cand_.capacity() * sizeof(Candidate);
+  return xyz_.nbytes() + probs_.nbytes() + logp_.nbytes() + links_.nbytes() +
+         consistency_.nbytes() + flags_.nbytes() +
+         (dirty_probs_.capacity() + dirty_links_.capacity()) * sizeof(int32_t) +
+         grid_.nbytes() + scratch + sizeof(*this);
 }
 
 void PointMap::clear() {

@@ -17,8 +17,16 @@
 //   changed points and the KL of every point whose own probabilities, links or linked points'
 //   probabilities changed.
 //
+// integrate() runs in phases that give exactly the row-order result (point_map.cpp):
+// (1) every row's nearest stored point against the map as it was before the call (rows are
+// independent there, so their memory reads overlap); (2) rows in order against the points
+// appended earlier in the same call, the only thing (1) cannot see because stored positions
+// never move; (3) fusions and appends in row order; (4) the links of the new points: a link
+// is the minimum of (d2, index) over its candidates, so the order of the updates is free.
+// Phases (1)-(2) change nothing, so bad input and capacity are refused before any change.
+//
 // Memory per point: xyz (12 B) + probs and log-probs (8 M B) + links (32 B) + consistency (4 B)
-// + flags (1 B) + its share of the grid (~20-40 B).
+// + flags (1 B) + its share of the grid (~20-50 B) + the refresh's scratch (~5 B).
 #pragma once
 
 #include <cstdint>
@@ -105,14 +113,15 @@ class PointMap {
   void clear();
 
  private:
-  void validate(const float* points, const float* probs, int64_t n) const;
-  int64_t count_inserts(const float* points, int64_t n) const;
+  // Throws InputError for bad input; fills inv_sum[r] = 1 / (sum of row r) when given.
+  void validate(const float* points, const float* probs, int64_t n, float* inv_sum = nullptr) const;
   int32_t nearest_within_merge(float px, float py, float pz) const;
+  void nearest_stored(const float* points, int64_t n, int32_t* best, float* best_d2) const;
+  int64_t resolve_within_call(const float* points, int64_t n, int32_t* target, const float* best_d2);
   void fuse_into(int32_t q, const float* p_normalised);
   int32_t append(float px, float py, float pz, const float* p_normalised);
-  void link_new_point(int32_t i);
+  void link_new_points(int32_t first, int32_t end);
   void mark_links_dirty(int32_t i);
-  float kl_max(int64_t i) const;
 
   PointMapConfig cfg_;
   int M_;
@@ -125,7 +134,27 @@ class PointMap {
   RowStore<float> consistency_;  // valid unless dirty
   RowStore<uint8_t> flags_;      // bit 0: probs changed, bit 1: links changed
   std::vector<int32_t> dirty_probs_, dirty_links_;
-  std::vector<int32_t> stale_;  // scratch of refresh_consistency
+  std::vector<int32_t> stale_;    // scratch of refresh_consistency
+  std::vector<uint8_t> changed_;  // scratch of refresh_consistency
+  // Scratch of link_new_points(): the neighbours of one new point in its link range.
+  struct Candidate {
+    int32_t j;
+    float d2, qx, qy, qz;
+    int o, oj;    // octant of j seen from the new point, and of the new point seen from j
+    int32_t cur;  // j's link in octant oj
+  };
+  std::vector<Candidate> cand_;
+  // Scratch of integrate(): per row the fuse target (or -1) and its d2.
+  std::vector<int32_t> target_;
+  std::vector<float> target_d2_;
+  std::vector<float> inv_sum_;
+  // The points appended by the current integrate() call, hashed by cells of side
+  // > 2 * merge_radius (resolve_within_call): bucket heads, chain links, coordinates.
+  static constexpr int kCallBuckets = 4096;
+  std::vector<int32_t> call_head_, call_next_;
+  std::vector<float> call_xyz_;
+  std::vector<int32_t> call_touched_;
+  double call_cell_;
 };
 
 }  // namespace navfusion
