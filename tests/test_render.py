@@ -260,9 +260,10 @@ def test_pybullet_egl_agrees_when_available(furnished):
         pyb.close()
 
 
-def test_invalid_inputs(furnished):
+@pytest.mark.parametrize("renderer", ["embree", "raster"])
+def test_invalid_inputs(furnished, renderer):
     intr = Intrinsics.from_hfov(16, 12, 79.0)
-    r = EmbreeRenderer(furnished, intr, CATEGORIES)
+    r = make_renderer(renderer, furnished, intr, CATEGORIES)
     with pytest.raises(ValueError, match="shape"):
         r.render(np.eye(3))
     bad = np.eye(4)
@@ -361,12 +362,3 @@ def test_raster_clips_triangles_behind_the_camera():
         a, b = embree.render(T), raster.render(T)
         assert np.mean(np.abs(a.depth - b.depth) < 1e-4) >= 0.999
 
-
-def test_raster_rejects_bad_poses(furnished):
-    raster = make_renderer("raster", furnished, Intrinsics.from_hfov(40, 30, 79.0), CATEGORIES)
-    with pytest.raises(ValueError, match="shape"):
-        raster.render(np.eye(3))
-    bad = np.eye(4)
-    bad[0, 3] = np.nan
-    with pytest.raises(ValueError, match="NaN"):
-        raster.render(bad)
