@@ -1,0 +1,73 @@
+"""How the bare agent pipeline scales over processes: the peer of the collector scaling in
+`bench_collect.py --scaling` (no TorchRL, no torch, no policy), so the two together separate
+what the machine loses when all its cores are busy from what collection adds.
+
+    OPENBLAS_NUM_THREADS=1 python benchmarks/agent_scaling.py --workers 1,8,16
+
+Each of k processes plays the same `--episodes` val episodes with the `corners` agent
+and the noisy predictor at 160x120, capped at 300 steps; steps/s counts agent.act +
+world.step, not world.reset (house building). All processes start together (a barrier) and
+the aggregate rate is the total steps over the slowest process's time.
+"""
+from __future__ import annotations
+
+import argparse
+import multiprocessing as mp
+import os
+import time
+
+
+def worker(index: int, episodes: int, barrier, out) -> None:
+    os.environ["OPENBLAS_NUM_THREADS"] = "1"
+    from navfusion.agent import AgentConfig, make_agent
+    from navfusion.sim.world import ObjectNavWorld, WorldConfig
+
+    world = ObjectNavWorld(WorldConfig(split="val", width=160, height=120, predictor="noisy", max_steps=300))
+    agent = make_agent("corners", AgentConfig(num_categories=21, width=160, height=120))
+    world.reset(seed=0)  # the first house outside the timing
+    barrier.wait()
+    steps, spent = 0, 0.0
+    t_start = time.perf_counter()
+    for ep in range(episodes):
+        obs = world.reset(seed=ep)  # every process plays the same episodes
+        t = time.perf_counter()
+        agent.reset(obs, seed=ep)
+        done = False
+        while not done:
+            obs, done, _ = world.step(agent.act(obs))
+            steps += 1
+        spent += time.perf_counter() - t
+    out.put((steps, spent, time.perf_counter() - t_start))
+    world.close()
+
+
+def run(k: int, episodes: int) -> dict:
+    ctx = mp.get_context("spawn")
+    barrier, out = ctx.Barrier(k), ctx.Queue()
+    procs = [ctx.Process(target=worker, args=(i, episodes, barrier, out)) for i in range(k)]
+    for p in procs:
+        p.start()
+    results = [out.get() for _ in procs]
+    for p in procs:
+        p.join()
+    steps = sum(r[0] for r in results)
+    per_worker = [r[0] / r[1] for r in results]
+    return {"k": k, "steps": steps, "steps_per_s": steps / max(r[1] for r in results),
+            "per_worker_mean": sum(per_worker) / k}
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--workers", default="1,2", help="comma-separated process counts")
+    p.add_argument("--episodes", type=int, default=3, help="episodes per process")
+    args = p.parse_args()
+    base = None
+    for k in (int(v) for v in args.workers.split(",")):
+        r = run(k, args.episodes)
+        base = base or r["per_worker_mean"]
+        print(f"k={k:3d}  {r['steps_per_s']:8.1f} steps/s (over the slowest worker)  "
+              f"{r['per_worker_mean']:6.1f} per worker  efficiency {r['per_worker_mean'] / base:5.2f}", flush=True)
+
+
+if __name__ == "__main__":
+    main()
