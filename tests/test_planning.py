@@ -141,8 +141,9 @@ def test_escapes_a_u_shaped_obstacle():
     assert_reached(pos, outs, goal, int(geodesic_m(obstacles, start, goal) / 0.25) + 30)
 
 
+@pytest.mark.parametrize("backend", ["native", "skfmm"])
 @pytest.mark.parametrize("seed", range(6))
-def test_reaches_random_goals_in_random_rooms(seed):
+def test_reaches_random_goals_in_random_rooms(seed, backend):
     rng = np.random.default_rng(seed)
     obstacles = room()
     wall = rng.integers(50, 110)
@@ -159,7 +160,7 @@ def test_reaches_random_goals_in_random_rooms(seed):
         start, goal = free[rng.integers(len(free))].astype(float), free[rng.integers(len(free))]
         if 1.0 < geodesic_m(obstacles, start, goal) < math.inf:
             break
-    pos, outs = drive(obstacles, start, rng.uniform(-3, 3), goal)
+    pos, outs = drive(obstacles, start, rng.uniform(-3, 3), goal, planner=FMMPlanner(fmm_backend=backend))
     assert_reached(pos, outs, goal, int(geodesic_m(obstacles, start, goal) / 0.25) + 40)
 
 
@@ -409,6 +410,7 @@ def test_bad_inputs_raise():
     (dict(replan_every=0), "replan_every"),
     (dict(collision_threshold_m=1.0), "collision_threshold_m"),
     (dict(untrap_after=0), "untrap_after"),
+    (dict(fmm_backend="scipy"), "fmm_backend"),
 ])
 def test_bad_config_raises(kwargs, match):
     with pytest.raises(ValueError, match=match):
