@@ -42,8 +42,9 @@ target_link_libraries(_fusion PRIVATE navfusion_core)
 target_compile_options(_fusion PRIVATE ${nf_opt})
 install(TARGETS _fusion LIBRARY DESTINATION navfusion)
 
-# The world's CPU rasteriser (navfusion.sim.render.RasterRenderer): its own small module.
-pybind11_add_module(_render MODULE csrc/raster.cpp csrc/render_bindings.cpp)
+# The simulated camera's helpers: the CPU rasteriser (navfusion.sim.render.RasterRenderer) and
+# the semantic predictor's frame segmentation.
+pybind11_add_module(_render MODULE csrc/raster.cpp csrc/segments.cpp csrc/render_bindings.cpp)
 target_include_directories(_render PRIVATE csrc)
 target_compile_options(_render PRIVATE ${nf_opt} -Wall -Wextra)
 if(NAVFUSION_NATIVE)

@@ -1,9 +1,12 @@
-// Python bindings of the triangle rasteriser (module navfusion._render, private; use
-// navfusion.sim.render.RasterRenderer). Shapes and dtypes are checked in render.py.
+// Python bindings of the simulated camera's C++ helpers (module navfusion._render, private):
+// the triangle rasteriser (use navfusion.sim.render.RasterRenderer) and the frame
+// segmentation of the semantic predictor (navfusion.sim.predictor). Shapes and dtypes are
+// checked on the Python side.
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
 
 #include "raster.hpp"
+#include "segments.hpp"
 
 namespace py = pybind11;
 using navfusion::FaceShading;
@@ -29,7 +32,29 @@ struct Renderer {
 }  // namespace
 
 PYBIND11_MODULE(_render, m) {
-  m.doc() = "navfusion CPU triangle rasteriser (private; use navfusion.sim.render.RasterRenderer)";
+  m.doc() = "navfusion simulated-camera helpers: rasteriser, frame segmentation (private)";
+
+  m.def(
+      "frame_combos",
+      [](const py::array_t<int32_t, py::array::c_style>& instance,
+         const py::array_t<int16_t, py::array::c_style>& category,
+         const py::array_t<int64_t, py::array::c_style>& cell, int64_t cells, int32_t hi_id) {
+        const int64_t n = instance.size();
+        if (category.size() != n || cell.size() != n)
+          throw std::invalid_argument("instance, category and cell must have one size");
+        navfusion::FrameCombos c;
+        bool ok;
+        {
+          py::gil_scoped_release release;
+          ok = navfusion::frame_combos(instance.data(), category.data(), cell.data(), n, cells, hi_id, c);
+        }
+        auto arr = [](const std::vector<int64_t>& v) {
+          return py::array_t<int64_t>(static_cast<py::ssize_t>(v.size()), v.data());
+        };
+        return py::make_tuple(ok, arr(c.combo), arr(c.ids), arr(c.cell), arr(c.category), arr(c.pixel));
+      },
+      py::arg("instance"), py::arg("category"), py::arg("cell"), py::arg("cells"), py::arg("hi_id"),
+      "(categories consistent, combo per pixel, then per combo: instance id, cell, category, last pixel)");
 
   py::class_<Renderer>(m, "Rasterizer")
       .def(py::init([](const Array<float>& vertices, const Array<int32_t>& faces,

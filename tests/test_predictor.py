@@ -221,19 +221,27 @@ def _brute_force_combos(instance, cell):
     return inverse.ravel(), uniq // 10_000 - 1, uniq % 10_000
 
 
-@pytest.mark.parametrize("dense", [True, False])
-def test_combos_match_brute_force(dense, monkeypatch):
-    if not dense:
+@pytest.mark.parametrize("path", ["c++", "dense", "sparse"])
+def test_combos_match_brute_force(path, monkeypatch):
+    if path == "sparse":
         monkeypatch.setattr(predictor_module, "_MAX_DENSE_ID", 0)
     rng = np.random.default_rng(5)
     frame = random_synthetic_frame(rng, MP3D, INTR, n_objects=10)
+    # The renderers' int32 ids take the C++ pass (csrc/segments.cpp); other dtypes numpy's.
+    instance = frame.instance.astype(np.int32 if path == "c++" else np.int64)
+    category = frame.category.astype(np.int16)
     pred = NoisyPredictor(MP3D)
     grid = pred._grid(120, 160)
-    combo, ids, cells, cats, pixel = pred._combos(frame.instance, frame.category, int(frame.instance.max()), grid)
+    combo, ids, cells, cats, pixel = pred._combos(instance, category, int(frame.instance.max()), grid)
     ref_combo, ref_ids, ref_cells = _brute_force_combos(frame.instance, grid.cell)
     assert np.array_equal(combo, ref_combo) and np.array_equal(ids, ref_ids) and np.array_equal(cells, ref_cells)
     assert np.array_equal(cats[combo], frame.category.ravel())
     assert np.array_equal(combo[pixel], np.arange(len(ids)))
+    assert np.all(pixel == [np.flatnonzero(combo == k).max() for k in range(len(ids))])  # the last pixel
+    with pytest.raises(ValueError, match="constant over each instance"):
+        bad = category.copy()
+        bad.flat[np.flatnonzero(instance.ravel() == instance.max())[0]] += 1
+        pred._combos(instance, bad, int(frame.instance.max()), grid)
 
 
 def _frame(**over):

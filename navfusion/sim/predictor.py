@@ -507,6 +507,16 @@ class NoisyPredictor:
         category and one of its pixels (flat index). An instance must carry one category (as
         the renderer guarantees); this is checked.
         """
+        if (hi_id + 2 <= _MAX_DENSE_ID and instance.dtype == np.int32 and category.dtype == np.int16
+                and grid.cell.dtype == np.int64):
+            # The renderers' dtypes: one C++ pass (csrc/segments.cpp) gives the same arrays.
+            from navfusion import _render
+
+            ok, combo, ids, cells, cats, pixel = _render.frame_combos(
+                np.ascontiguousarray(instance), np.ascontiguousarray(category), grid.cell, grid.cells, hi_id)
+            if not ok:
+                raise ValueError("frame.category must be constant over each instance id (one category per instance)")
+            return combo, ids, cells, cats, pixel
         ids = instance.ravel()
         if hi_id + 2 <= _MAX_DENSE_ID:
             # Instance ids -> 0..n-1 with a counting pass over a table of hi_id + 2 entries,

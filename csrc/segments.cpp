@@ -1,0 +1,51 @@
+#include "segments.hpp"
+
+#include <stdexcept>
+
+namespace navfusion {
+
+bool frame_combos(const int32_t* instance, const int16_t* category, const int64_t* cell, int64_t n,
+                  int64_t cells, int32_t hi_id, FrameCombos& out) {
+  if (hi_id < -1 || cells < 1) throw std::invalid_argument("need hi_id >= -1 and cells >= 1");
+  // Instance ids -> dense ranks in increasing id order, times `cells`.
+  std::vector<int64_t> rank(static_cast<size_t>(hi_id) + 2, -1);
+  for (int64_t p = 0; p < n; ++p) {
+    const int32_t id = instance[p];
+    if (id < -1 || id > hi_id) throw std::invalid_argument("instance id out of range");
+    rank[id + 1] = 0;
+  }
+  std::vector<int64_t> present;
+  for (size_t i = 0; i < rank.size(); ++i)
+    if (rank[i] == 0) rank[i] = static_cast<int64_t>(present.size()) * cells, present.push_back(int64_t(i) - 1);
+  // (rank, cell) keys -> combo indices in key order.
+  std::vector<int64_t> index(present.size() * cells, -1);
+  out.combo.resize(n);
+  for (int64_t p = 0; p < n; ++p) {
+    const int64_t c = cell[p];
+    if (c < 0 || c >= cells) throw std::invalid_argument("cell out of range");
+    const int64_t key = rank[instance[p] + 1] + c;
+    index[key] = 0;
+    out.combo[p] = key;
+  }
+  out.ids.clear(), out.cell.clear();
+  for (size_t key = 0; key < index.size(); ++key) {
+    if (index[key] < 0) continue;
+    index[key] = static_cast<int64_t>(out.ids.size());
+    out.ids.push_back(present[key / cells]);
+    out.cell.push_back(static_cast<int64_t>(key % cells));
+  }
+  const size_t m = out.ids.size();
+  out.pixel.assign(m, -1);
+  for (int64_t p = 0; p < n; ++p) {
+    const int64_t k = index[out.combo[p]];
+    out.combo[p] = k;
+    out.pixel[k] = p;  // the last pixel wins, as numpy's fancy assignment does
+  }
+  out.category.resize(m);
+  for (size_t k = 0; k < m; ++k) out.category[k] = category[out.pixel[k]];
+  for (int64_t p = 0; p < n; ++p)
+    if (category[p] != out.category[out.combo[p]]) return false;
+  return true;
+}
+
+}  // namespace navfusion
