@@ -57,6 +57,12 @@ pybind11_add_module(_fmm MODULE csrc/fmm.cpp csrc/fmm_bindings.cpp)
 target_include_directories(_fmm PRIVATE csrc)
 target_compile_options(_fmm PRIVATE ${nf_opt} -Wall -Wextra)
 install(TARGETS _fmm LIBRARY DESTINATION navfusion)
+if(NAVFUSION_SANITIZE)
+  foreach(t _render _fmm)
+    target_compile_options(${t} PRIVATE ${nf_san} -O1 -g)
+    target_link_options(${t} PRIVATE ${nf_san})
+  endforeach()
+endif()
 
 # The Hydra configs (repository conf/) travel inside the wheel as navfusion/conf.
 install(DIRECTORY conf/ DESTINATION navfusion/conf)
