@@ -1,10 +1,11 @@
-"""Geodesic distance on a 2D grid by Fast Marching: a C++ solver (`csrc/fmm.cpp`) and the same
-call through scikit-fmm, which serves as its reference.
+"""Geodesic distance on a 2D grid by Fast Marching — a C++ solver (`csrc/fmm.cpp`) and the same
+call through scikit-fmm, which serves as its reference — and the steepest-descent path that
+the planner follows on such a field.
 
-Both solve |grad T| = 1 (T in cells) from the source cells through the passable cells with
-upwind differences, second order where the upwind cells allow it. The C++ solver stops at a
-distance `band` when one is given and skips scikit-fmm's masked-array set-up, which makes it
-several times faster on the planner's maps (`benchmarks/bench_planning.py`).
+Both solvers solve |grad T| = 1 (T in cells) from the source cells through the passable cells
+with upwind differences, second order where the upwind cells allow it. The C++ one is 1.7x
+scikit-fmm on a full 240^2 grid and can stop early (`band`, `stop_at`), which halves the
+planner's cost (`benchmarks/bench_planning.py`).
 """
 from __future__ import annotations
 
