@@ -164,6 +164,17 @@ def test_same_seed_gives_the_same_first_batch():
     assert not torch.equal(a["points"], c["points"])
 
 
+def test_process_backend_sync_and_async_batch_layouts():
+    """sync=true: every worker's share stacked (workers, worlds, T); sync=false: each batch is
+    one worker's T decisions (worlds, T), collected while the trainer updates. Time stays the
+    last dimension either way, which is what GAE needs."""
+    sync = first_batch("process", num_collectors=2, decisions_per_batch=4, sync=True)
+    free = first_batch("process", num_collectors=2, decisions_per_batch=4, sync=False)
+    assert sync.batch_size == (2, 1, 2) and free.batch_size == (1, 4)
+    for data in (sync, free):
+        assert data.numel() == 4 and (data["next", "low_level_steps"] >= 1).all()
+
+
 def test_ray_backend_collects_one_batch_locally():
     ray = pytest.importorskip("ray")
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)

@@ -3,7 +3,9 @@
 # workers collect ~1.5-2x faster than one process, and they sit idle during the update.
 backend: process
 num_collectors: 2
-sync: true                # wait for every worker: batches are on-policy
+sync: true                # true: wait for every worker, batches on-policy (workers x worlds x T);
+                          # false: each batch is one worker's decisions_per_batch (worlds x T),
+                          # collected while the trainer updates (one update behind)
 decisions_per_batch: 64
 total_frames: 40000
 policy_device: cpu
