@@ -211,16 +211,28 @@ inline int floor_int(float x) {
 
 }  // namespace
 
+void TriangleRasterizer::prepare_rays(const PinholeCamera& cam) {
+  const bool same = rays_for_.width == cam.width && rays_for_.height == cam.height && rays_for_.fx == cam.fx &&
+                    rays_for_.fy == cam.fy && rays_for_.cx == cam.cx && rays_for_.cy == cam.cy;
+  if (same && !inv_len_.empty()) return;
+  // Camera-frame rays (z = 1) in float32, as navfusion.camera.Intrinsics.rays computes them.
+  const int W = cam.width, H = cam.height;
+  ray_u_.resize(W), ray_v_.resize(H), inv_len_.resize(int64_t(W) * H);
+  const float fcx = float(cam.cx), ffx = float(cam.fx), fcy = float(cam.cy), ffy = float(cam.fy);
+  for (int c = 0; c < W; ++c) ray_u_[c] = (float(c) - fcx) / ffx;
+  for (int r = 0; r < H; ++r) ray_v_[r] = (float(r) - fcy) / ffy;
+  for (int r = 0; r < H; ++r)
+    for (int c = 0; c < W; ++c)
+      inv_len_[int64_t(r) * W + c] = 1.0f / std::sqrt(ray_u_[c] * ray_u_[c] + ray_v_[r] * ray_v_[r] + 1.0f);
+  rays_for_ = cam;
+}
+
 void TriangleRasterizer::render(const double* T, const PinholeCamera& cam, const FaceShading& s,
                                 float min_depth, float max_depth, const FrameBuffers& out) {
   visible_faces(T, cam, out.prim);
   const int W = cam.width, H = cam.height;
   const int64_t F = num_faces();
-  // Camera-frame rays (z = 1) in float32, as navfusion.camera.Intrinsics.rays computes them.
-  ray_u_.resize(W), ray_v_.resize(H);
-  const float fcx = float(cam.cx), ffx = float(cam.fx), fcy = float(cam.cy), ffy = float(cam.fy);
-  for (int c = 0; c < W; ++c) ray_u_[c] = (float(c) - fcx) / ffx;
-  for (int r = 0; r < H; ++r) ray_v_[r] = (float(r) - fcy) / ffy;
+  prepare_rays(cam);
   const float R[9] = {float(T[0]), float(T[1]), float(T[2]), float(T[4]), float(T[5]),
                       float(T[6]), float(T[8]), float(T[9]), float(T[10])};
   const double o[3] = {T[3], T[7], T[11]};
@@ -261,8 +273,7 @@ void TriangleRasterizer::render(const double* T, const PinholeCamera& cam, const
                           floor_int(z * cells + shift)) & 1;
         col = palette + 3 * tone;
       }
-      const float inv_len = 1.0f / std::sqrt(rx * rx + ry * ry + 1.0f);
-      out.cos_incidence[p] = std::fabs(n_dot_d) * inv_len;
+      out.cos_incidence[p] = std::fabs(n_dot_d) * inv_len_[p];
       out.depth[p] = (depth < min_depth || depth > max_depth) ? 0.0f : depth;
       out.rgb[3 * p] = col[0], out.rgb[3 * p + 1] = col[1], out.rgb[3 * p + 2] = col[2];
       out.category[p] = category;

@@ -86,7 +86,10 @@ class TriangleRasterizer {
   std::vector<double> uv_;       // V*2
   std::vector<uint8_t> code_;    // V
   std::vector<double> inv_z_;    // H*W
-  std::vector<float> ray_u_, ray_v_;  // W, H: camera-frame ray slopes
+  // Per camera (rebuilt when it changes): ray slopes (W, H) and 1 / |ray| per pixel.
+  void prepare_rays(const PinholeCamera& cam);
+  PinholeCamera rays_for_;
+  std::vector<float> ray_u_, ray_v_, inv_len_;
 };
 
 }  // namespace navfusion

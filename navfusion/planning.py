@@ -466,16 +466,10 @@ class FMMPlanner:
         the field only ever reads cells nearer to the goal than the agent, and their
         neighbours (`fmm.descent_path`, `_forward_progress`); a cell left out reads as unreachable,
         which makes the agent replan if it ever stands there."""
-        if not approach.any():
-            return np.full(domain.shape, np.inf)
-        if approach[domain].all():  # nothing to march over
-            return np.where(approach, 0.0, np.inf)
         t = time.perf_counter()
-        if self.fmm_backend == "native":
-            out = fmm.distance(domain, approach & domain, band, stop_at=stop_at,
-                               stop_margin=self._step_cells + 4.0)
-        else:
-            out = fmm.distance(domain, approach & domain, band, backend=self.fmm_backend)
+        stop = stop_at if self.fmm_backend == "native" else None  # scikit-fmm marches on
+        out = fmm.distance(domain, approach, band, backend=self.fmm_backend, stop_at=stop,
+                           stop_margin=self._step_cells + 4.0)
         self.stats["fmm_solves"] += 1
         self.stats["fmm_seconds"] += time.perf_counter() - t
         out[approach] = 0.0

@@ -221,15 +221,17 @@ def _brute_force_combos(instance, cell):
     return inverse.ravel(), uniq // 10_000 - 1, uniq % 10_000
 
 
-@pytest.mark.parametrize("path", ["c++", "dense", "sparse"])
+@pytest.mark.parametrize("path", ["int32", "int64", "sparse"])
 def test_combos_match_brute_force(path, monkeypatch):
     if path == "sparse":
         monkeypatch.setattr(predictor_module, "_MAX_DENSE_ID", 0)
     rng = np.random.default_rng(5)
     frame = random_synthetic_frame(rng, MP3D, INTR, n_objects=10)
-    # The renderers' int32 ids take the C++ pass (csrc/segments.cpp); other dtypes numpy's.
-    instance = frame.instance.astype(np.int32 if path == "c++" else np.int64)
-    category = frame.category.astype(np.int16)
+    # The renderers' dtypes go straight to the C++ pass (csrc/segments.cpp), wider ones are
+    # cast; huge ids take the sorting path.
+    wide = path != "int32"
+    instance = frame.instance.astype(np.int64 if wide else np.int32)
+    category = frame.category.astype(np.int64 if wide else np.int16)
     pred = NoisyPredictor(MP3D)
     grid = pred._grid(120, 160)
     combo, ids, cells, cats, pixel = pred._combos(instance, category, int(frame.instance.max()), grid)
@@ -242,6 +244,11 @@ def test_combos_match_brute_force(path, monkeypatch):
         bad = category.copy()
         bad.flat[np.flatnonzero(instance.ravel() == instance.max())[0]] += 1
         pred._combos(instance, bad, int(frame.instance.max()), grid)
+    if path == "int64":  # a value no int16 holds is refused, not wrapped into a valid id
+        huge = category.copy()
+        huge[huge == huge.max()] = 2 ** 16 + int(huge.max())
+        with pytest.raises(ValueError, match="category ids"):
+            pred._combos(instance, huge, int(frame.instance.max()), grid)
 
 
 def _frame(**over):

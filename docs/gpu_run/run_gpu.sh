@@ -28,24 +28,8 @@ train() {  # $1: seconds
 }
 
 if [ "${PHASE:-1}" = 1 ]; then
-  python - <<'EOF'
-import time
-from navfusion.agent import AgentConfig, make_agent
-from navfusion.sim.world import ObjectNavWorld, WorldConfig
-world = ObjectNavWorld(WorldConfig(split="val", width=160, height=120, predictor="noisy", max_steps=300))
-agent = make_agent("corners", AgentConfig(num_categories=21, width=160, height=120))
-steps, spent = 0, 0.0
-for ep in range(4):
-    obs = world.reset(seed=ep)
-    t = time.perf_counter()
-    agent.reset(obs, seed=ep)
-    done = False
-    while not done:
-        obs, done, _ = world.step(agent.act(obs))
-        steps += 1
-    spent += time.perf_counter() - t
-print(f"one core: corners, noisy predictor: {steps / spent:.1f} full agent steps/s over {steps} steps (world resets excluded)")
-EOF
+  # One core: the bare agent pipeline (corners, noisy predictor), the per-core reference.
+  timeout 60 python $REPO/benchmarks/agent_scaling.py --workers 1 --episodes 4
   timeout ${SCALING_S:-200} python $REPO/benchmarks/bench_collect.py --scaling ${SCALING:-1,16} --frames 2400 2>&1 \
     | grep -vE "Warning|warn\(" | tail -4
   rm -rf /tmp/train

@@ -137,6 +137,16 @@ def _check_ranges(instance: np.ndarray, depth: np.ndarray, cos_incidence: np.nda
     return hi_id
 
 
+def _as_int16(category: np.ndarray) -> np.ndarray:
+    """frame.category as C-contiguous int16 (the renderers' dtype); values that do not fit
+    cannot be category ids."""
+    if category.dtype != np.int16:
+        lo, hi = int(category.min()), int(category.max())
+        if lo < -1 or hi > np.iinfo(np.int16).max:
+            raise ValueError(f"frame.category values must be category ids >= -1, got range [{lo}, {hi}]")
+    return np.ascontiguousarray(category, dtype=np.int16)
+
+
 def _check_categories(category: np.ndarray, M: int) -> None:
     lo, hi = int(category.min()), int(category.max())
     if lo < -1 or hi >= M:
@@ -507,30 +517,23 @@ class NoisyPredictor:
         category and one of its pixels (flat index). An instance must carry one category (as
         the renderer guarantees); this is checked.
         """
-        if (hi_id + 2 <= _MAX_DENSE_ID and instance.dtype == np.int32 and category.dtype == np.int16
-                and grid.cell.dtype == np.int64):
-            # The renderers' dtypes: one C++ pass (csrc/segments.cpp) gives the same arrays.
-            from navfusion import _render
+        if hi_id + 2 > _MAX_DENSE_ID:
+            return self._combos_sparse(instance, category, grid)
+        # One C++ pass (csrc/segments.cpp) over dense tables of hi_id + 2 ids and ids x cells
+        # keys; ids are in [-1, hi_id] (checked), so int32 holds them.
+        from navfusion import _render
 
-            ok, combo, ids, cells, cats, pixel = _render.frame_combos(
-                np.ascontiguousarray(instance), np.ascontiguousarray(category), grid.cell, grid.cells, hi_id)
-            if not ok:
-                raise ValueError("frame.category must be constant over each instance id (one category per instance)")
-            return combo, ids, cells, cats, pixel
-        ids = instance.ravel()
-        if hi_id + 2 <= _MAX_DENSE_ID:
-            # Instance ids -> 0..n-1 with a counting pass over a table of hi_id + 2 entries,
-            # then (instance, cell) keys over n * cells entries: both tables stay small.
-            shifted = ids.astype(np.intp)
-            shifted += 1
-            present = np.flatnonzero(np.bincount(shifted))
-            lut = np.empty(hi_id + 2, dtype=np.intp)
-            lut[present] = np.arange(0, len(present) * grid.cells, grid.cells)
-            key = np.take(lut, shifted)
-            uniq_ids = present - 1
-        else:
-            uniq_ids, seg = np.unique(ids, return_inverse=True)
-            key = seg.ravel() * grid.cells
+        ok, combo, ids, cells, cats, pixel = _render.frame_combos(
+            np.ascontiguousarray(instance, dtype=np.int32), _as_int16(category), grid.cell, grid.cells, hi_id)
+        if not ok:
+            raise ValueError("frame.category must be constant over each instance id (one category per instance)")
+        return combo, ids, cells, cats, pixel
+
+    @staticmethod
+    def _combos_sparse(instance: np.ndarray, category: np.ndarray, grid: "_CellGrid"):
+        """`_combos` for huge instance ids: the ids are ranked by sorting instead of a table."""
+        uniq_ids, seg = np.unique(instance.ravel(), return_inverse=True)
+        key = seg.ravel() * grid.cells
         key += grid.cell
         size = len(uniq_ids) * grid.cells
         seen = np.zeros(size, dtype=bool)
