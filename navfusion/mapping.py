@@ -28,6 +28,7 @@ import math
 
 import numpy as np
 
+from navfusion import _mapping
 from navfusion.camera import Intrinsics
 
 OBSTACLE, EXPLORED, FIRST_CATEGORY = 0, 1, 2
@@ -463,24 +464,29 @@ class SemanticMap2D:
 
 
 def fill_fan(mask: np.ndarray, apex, directions: np.ndarray, ranges: np.ndarray) -> None:
-    """Set to 1 the cells of `mask` ((h, w) uint8) inside the fan polygon apex, p_0, ...,
-    p_{k-1} with p_j = apex + ranges[j] * directions[j] (continuous (row, col), cell centres at
-    integers; directions (k, 2) unit vectors ordered by bearing and spanning < 180 degrees;
-    ranges (k,) >= 0 in cells). Uses OpenCV's scanline fill when it is installed, else
-    `fill_fan_numpy`."""
-    try:
-        import cv2
-    except ImportError:
-        fill_fan_numpy(mask, apex, directions, ranges)
-        return
-    apex = np.asarray(apex, dtype=np.float64)
-    poly = np.concatenate([apex[None], apex + ranges[:, None] * directions], axis=0)
-    pts = np.round(poly[:, ::-1] * 16.0).astype(np.int32)  # (x=col, y=row), 4 fractional bits
-    cv2.fillPoly(mask, [pts], 1, lineType=cv2.LINE_8, shift=4)
+    """Set to 1 the cells of `mask` ((h, w) C-contiguous uint8) whose centres lie inside the fan
+    polygon apex, p_0, ..., p_{k-1} with p_j = apex + ranges[j] * directions[j] (continuous
+    (row, col), cell centres at integers; directions (k, 2) unit vectors ordered by bearing and
+    spanning < 180 degrees; ranges (k,) >= 0 in cells), or within half a cell of the apex.
+
+    A C++ scanline fill (`csrc/fan_fill.cpp`, ~10 us for a 80-ray fan over 160^2 cells); it
+    sets the same cells as `fill_fan_numpy`, the readable reference (a cell centre exactly on
+    an edge may go either way). Needs no OpenCV, so every machine maps the same cells."""
+    if not (isinstance(mask, np.ndarray) and mask.dtype == np.uint8 and mask.ndim == 2
+            and mask.flags.c_contiguous and mask.flags.writeable):
+        raise ValueError(f"mask must be a writeable C-contiguous (h, w) uint8 array, got "
+                         f"{getattr(mask, 'dtype', type(mask))} {getattr(mask, 'shape', '')}")
+    apex = np.asarray(apex, dtype=np.float64).reshape(2)
+    directions = np.ascontiguousarray(directions, dtype=np.float64)
+    ranges = np.ascontiguousarray(ranges, dtype=np.float64)
+    if not (np.all(np.isfinite(apex)) and np.all(np.isfinite(directions))
+            and np.all(np.isfinite(ranges))):
+        raise ValueError("apex, directions and ranges must be finite")
+    _mapping.fill_fan(mask, float(apex[0]), float(apex[1]), directions, ranges)
 
 
 def fill_fan_numpy(mask: np.ndarray, apex, directions: np.ndarray, ranges: np.ndarray) -> None:
-    """Exact cell-centre version of `fill_fan` (the reference for the OpenCV path): a cell is
+    """Exact cell-centre version of `fill_fan` (the reference for its C++ path): a cell is
     inside when its bearing from the apex lies between two consecutive directions and it is no
     farther than the chord joining their end points (or within half a cell of the apex)."""
     apex = np.asarray(apex, dtype=np.float64)

@@ -332,25 +332,33 @@ def test_reset_forgets_everything(cfg):
 
 
 # --------------------------------------------------------------- exploration fill
-@pytest.mark.parametrize("seed", range(4))
-def test_opencv_fan_fill_agrees_with_the_exact_reference(seed):
-    pytest.importorskip("cv2")
+@pytest.mark.parametrize("seed", range(40))
+def test_fan_fill_equals_the_exact_reference(seed):
     rng = np.random.default_rng(seed)
-    angles = rng.uniform(-math.pi, math.pi) + np.linspace(0.69, -0.69, 80)
+    k = int(rng.integers(2, 120))
+    angles = rng.uniform(-math.pi, math.pi) + np.linspace(0.69, -0.69, k)
     directions = np.stack([np.sin(angles), np.cos(angles)], axis=1)
-    # Piecewise-smooth ranges with jumps, as walls and furniture give.
-    ranges = np.repeat(rng.uniform(0, 60, 8), 10) + rng.normal(0, 0.5, 80).clip(-1, 1)
-    ranges[rng.random(80) < 0.05] = 0.0
-    apex = rng.uniform(65, 75, 2)
+    # Piecewise-smooth ranges with jumps, as walls and furniture give, some rays seeing nothing.
+    ranges = (np.repeat(rng.uniform(0, 60, 8), math.ceil(k / 8))[:k]
+              + rng.normal(0, 0.5, k).clip(-1, 1)).clip(0)
+    ranges[rng.random(k) < 0.05] = 0.0
+    apex = rng.uniform(-5, 145, 2)  # also apexes outside the mask: the fan is clipped
     fast, exact = np.zeros((141, 141), np.uint8), np.zeros((141, 141), np.uint8)
     fill_fan(fast, apex, directions, ranges)
     fill_fan_numpy(exact, apex, directions, ranges)
-    # OpenCV also fills the cells its edges cross: the fast fan contains the exact one and
-    # differs from it only along the polygon's outline.
-    assert np.count_nonzero(exact & ~fast) <= 0.01 * np.count_nonzero(exact)
-    ends = apex + ranges[:, None] * directions
-    perimeter = np.abs(np.diff(np.vstack([apex, ends, apex]), axis=0)).sum()
-    assert np.count_nonzero(fast != exact) <= perimeter
+    np.testing.assert_array_equal(fast, exact)
+
+
+def test_fan_fill_refuses_bad_masks_and_values():
+    d = np.array([[0.0, 1.0], [1.0, 0.0]])
+    with pytest.raises(ValueError, match="uint8"):
+        fill_fan(np.zeros((5, 5), np.float32), (2, 2), d, [1.0, 1.0])
+    with pytest.raises(ValueError, match="C-contiguous"):
+        fill_fan(np.zeros((5, 10), np.uint8)[:, ::2], (2, 2), d, [1.0, 1.0])
+    with pytest.raises(ValueError, match="finite"):
+        fill_fan(np.zeros((5, 5), np.uint8), (2, np.nan), d, [1.0, 1.0])
+    with pytest.raises(ValueError, match=r"\(k, 2\)"):
+        fill_fan(np.zeros((5, 5), np.uint8), (2, 2), d, [1.0])
 
 
 def test_numpy_fan_fill_area_matches_the_polygon():
