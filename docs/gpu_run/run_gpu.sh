@@ -7,6 +7,10 @@
 #            time is up — killed, it leaves its last checkpoint in /tmp/train.
 #   PHASE=2  resume that run (resume=...) for TRAIN_S seconds, then evaluate the checkpoint and
 #            the corners+fixed3d baseline on the same 200 val episodes.
+#   PHASE=3  speed only: the bare agent on 1 and 16 processes, collection scaling 1 -> 16, then
+#            training throughput for SYNC_S seconds with synchronous collection and ASYNC_S
+#            seconds with asynchronous collection (collector.sync=false, ASYNC_DPB decisions per
+#            worker batch); metrics_sync.csv and metrics_async.csv land in $OUT.
 # Results land in $OUT (the device tool's output folder).
 set -u
 export OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 PYTHONPATH=/tmp/pylib
@@ -23,11 +27,22 @@ TRAIN=(preset=paper env=full env.num_worlds=2 collector=process collector.num_co
        output_dir=/tmp/train)
 train() {  # $1: seconds
   timeout "$1" python -m navfusion.rl.train "${TRAIN[@]}" "${@:2}" 2>&1 | tr '\r' '\n' | grep -v "^\s*$" \
-    | grep -vE "Warning|warn\(|^\s+(File|\^|return|raise)" | tail -8
+    | grep -vE "Warning|warn\(|^\s+(File|\^|return|raise)" | tee -a $OUT/train_log.txt | tail -8
   cp /tmp/train/metrics.csv $OUT/metrics.csv 2>/dev/null
 }
 
-if [ "${PHASE:-1}" = 1 ]; then
+if [ "${PHASE:-1}" = 3 ]; then
+  timeout 120 python $REPO/benchmarks/agent_scaling.py --workers ${AGENT_K:-1,16} --episodes 3
+  timeout ${SCALING_S:-200} python $REPO/benchmarks/bench_collect.py --scaling ${SCALING:-1,16} --frames 2400 2>&1 \
+    | grep -vE "Warning|warn\(" | tail -4
+  for mode in sync async; do
+    rm -rf /tmp/train
+    if [ $mode = sync ]; then train ${SYNC_S:-200}; else train ${ASYNC_S:-200} collector.sync=false \
+      collector.decisions_per_batch=${ASYNC_DPB:-60}; fi
+    cp /tmp/train/metrics.csv $OUT/metrics_$mode.csv 2>/dev/null
+  done
+  rm -f $OUT/metrics.csv
+elif [ "${PHASE:-1}" = 1 ]; then
   # One core: the bare agent pipeline (corners, noisy predictor), the per-core reference.
   timeout 60 python $REPO/benchmarks/agent_scaling.py --workers 1 --episodes 4
   timeout ${SCALING_S:-200} python $REPO/benchmarks/bench_collect.py --scaling ${SCALING:-1,16} --frames 2400 2>&1 \

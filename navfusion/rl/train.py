@@ -87,6 +87,7 @@ def train(cfg) -> dict:
     # Collection runs the policy next to the envs (CPU); updates run on `device`.
     collect_heads = heads if device.type == "cpu" else copy.deepcopy(heads).to("cpu")
     collector = make_collector(cfg["collector"], env_cfg, make_policy(collect_heads))
+    print(f"collector ready after {time.perf_counter() - t_start:.1f} s", file=sys.stderr, flush=True)
 
     # ---------------------------------------------------------------- losses
     advantages, losses = {}, {}
