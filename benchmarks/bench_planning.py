@@ -11,6 +11,10 @@ Groups:
               local window every 25 steps, or the target's cells once seen -> planner ->
               world), with the replanning rule and with a fresh FMM every step (the release);
               target well under 1 ms amortised
+  fan-fill    the map's view-fan fill (an 80-ray fan over 160^2 cells): the C++ scanline fill
+              (`navfusion.mapping.fill_fan`, used by update), its exact numpy reference
+              (`fill_fan_numpy`, the peer) and OpenCV's fillPoly when installed (which also
+              fills the cells the outline crosses; the map no longer uses it)
   fmm         one Fast Marching solve on a 240^2 grid (5 % blocked), navfusion's C++ solver
               (`navfusion.fmm`, the planner's default) and its peer scikit-fmm
 Each result's extra_info holds the per-step figure that matters, the replans per step and
@@ -142,6 +146,26 @@ def test_fmm_240(benchmark, backend):
     source[120, 120] = free[120, 120] = True
     benchmark(fmm.distance, free, source, backend=backend)
     benchmark.extra_info["ms"] = benchmark.stats.stats.mean * 1e3
+
+
+@pytest.mark.parametrize("impl", ["cpp", "numpy", "opencv"])
+@pytest.mark.benchmark(group="fan-fill")
+def test_fan_fill(benchmark, impl):
+    from navfusion.mapping import fill_fan, fill_fan_numpy
+
+    angles = 0.3 + np.linspace(0.69, -0.69, 80)
+    directions = np.stack([np.sin(angles), np.cos(angles)], axis=1)
+    ranges = 60 + 20 * np.sin(np.arange(80) / 5)
+    apex = np.array([80.3, 80.6])
+    mask = np.zeros((160, 160), np.uint8)
+    if impl == "opencv":
+        cv2 = pytest.importorskip("cv2")
+        poly = np.concatenate([apex[None], apex + ranges[:, None] * directions])
+        pts = np.round(poly[:, ::-1] * 16.0).astype(np.int32)
+        benchmark(cv2.fillPoly, mask, [pts], 1, lineType=cv2.LINE_8, shift=4)
+    else:
+        benchmark(fill_fan if impl == "cpp" else fill_fan_numpy, mask, apex, directions, ranges)
+    benchmark.extra_info["us"] = benchmark.stats.stats.mean * 1e6
 
 
 def main(steps: int = 1500) -> None:
