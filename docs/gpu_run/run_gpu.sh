@@ -35,7 +35,7 @@ if [ "${PHASE:-1}" = 3 ]; then
   timeout 120 python $REPO/benchmarks/agent_scaling.py --workers ${AGENT_K:-1,16} --episodes 3
   timeout ${SCALING_S:-200} python $REPO/benchmarks/bench_collect.py --scaling ${SCALING:-1,16} --frames 2400 2>&1 \
     | grep -vE "Warning|warn\(" | tail -4
-  for mode in sync async; do
+  for mode in async sync; do
     rm -rf /tmp/train
     if [ $mode = sync ]; then train ${SYNC_S:-200}; else train ${ASYNC_S:-200} collector.sync=false \
       collector.decisions_per_batch=${ASYNC_DPB:-60}; fi
