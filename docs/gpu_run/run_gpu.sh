@@ -32,15 +32,16 @@ train() {  # $1: seconds
 }
 
 if [ "${PHASE:-1}" = 3 ]; then
-  timeout 120 python $REPO/benchmarks/agent_scaling.py --workers ${AGENT_K:-1,16} --episodes 3
+  # Most wanted first: a call cut short by the device's time still returns what is in $OUT.
   timeout ${SCALING_S:-200} python $REPO/benchmarks/bench_collect.py --scaling ${SCALING:-1,16} --frames 2400 2>&1 \
-    | grep -vE "Warning|warn\(" | tail -4
-  for mode in async sync; do
-    rm -rf /tmp/train
-    if [ $mode = sync ]; then train ${SYNC_S:-200}; else train ${ASYNC_S:-200} collector.sync=false \
-      collector.decisions_per_batch=${ASYNC_DPB:-60}; fi
-    cp /tmp/train/metrics.csv $OUT/metrics_$mode.csv 2>/dev/null
-  done
+    | grep -vE "Warning|warn\(" | tail -4 | tee $OUT/collect_scaling.txt
+  rm -rf /tmp/train
+  train ${ASYNC_S:-200} collector.sync=false collector.decisions_per_batch=${ASYNC_DPB:-60}
+  cp /tmp/train/metrics.csv $OUT/metrics_async.csv 2>/dev/null
+  timeout 120 python $REPO/benchmarks/agent_scaling.py --workers ${AGENT_K:-1,16} --episodes 3 | tee $OUT/agent_scaling.txt
+  rm -rf /tmp/train
+  train ${SYNC_S:-200}
+  cp /tmp/train/metrics.csv $OUT/metrics_sync.csv 2>/dev/null
   rm -f $OUT/metrics.csv
 elif [ "${PHASE:-1}" = 1 ]; then
   # One core: the bare agent pipeline (corners, noisy predictor), the per-core reference.
