@@ -1,18 +1,24 @@
 // RowStore: fixed-width rows in pages of 2^kLogRows rows that never move once allocated.
 //
 // Growing never copies (unlike std::vector), so appending a point costs no memmove and the
-// memory held is the rows in use plus at most one partly filled page.
+// memory held is the rows in use plus at most one partly filled page. Pages are 64-byte
+// aligned, so rows whose width is a multiple of 64 bytes are each exactly cache lines.
 #pragma once
 
 #include <cstddef>
 #include <cstring>
 #include <memory>
+#include <new>
+#include <type_traits>
 #include <vector>
 
 namespace navfusion {
 
 template <class T, int kLogRows = 10>
 class RowStore {
+  static_assert(std::is_trivially_default_constructible<T>::value && std::is_trivially_destructible<T>::value,
+                "rows are raw storage");
+
  public:
   static constexpr size_t kRows = size_t(1) << kLogRows;
   static constexpr size_t kMask = kRows - 1;
@@ -31,7 +37,11 @@ class RowStore {
 
   // Appends one row (contents uninitialised) and returns it.
   T* push_row() {
-    if ((size_ >> kLogRows) == pages_.size()) pages_.emplace_back(new T[kRows * width_]);
+    if ((size_ >> kLogRows) == pages_.size()) {
+      // Trivial element types only (floats, ints, chunks): raw aligned storage.
+      void* mem = ::operator new[](page_bytes(), std::align_val_t(kAlign));
+      pages_.emplace_back(static_cast<T*>(mem));
+    }
     return row(size_++);
   }
 
@@ -49,12 +59,17 @@ class RowStore {
     size_ = 0;
   }
 
-  size_t nbytes() const { return pages_.size() * kRows * width_ * sizeof(T) + pages_.capacity() * sizeof(void*); }
+  size_t nbytes() const { return pages_.size() * page_bytes() + pages_.capacity() * sizeof(void*); }
 
  private:
+  static constexpr size_t kAlign = 64;
+  size_t page_bytes() const { return (kRows * width_ * sizeof(T) + kAlign - 1) / kAlign * kAlign; }
+  struct Free {
+    void operator()(T* p) const { ::operator delete[](static_cast<void*>(p), std::align_val_t(kAlign)); }
+  };
   int width_;
   size_t size_ = 0;
-  std::vector<std::unique_ptr<T[]>> pages_;
+  std::vector<std::unique_ptr<T[], Free>> pages_;
 };
 
 }  // namespace navfusion

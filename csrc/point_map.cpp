@@ -122,60 +122,80 @@ inline float fast_log(float x) {
   return e * 0.693147180559945f + series;
 }
 
-// logp row = log(probs row + 1e-6) for the points idx[0..n).
-NF_CLONES void log_rows(const RowStore<float>& probs, RowStore<float>& logp, const int32_t* idx, size_t n, int M) {
+// The log-probability rows the KL reads are quantised (PointMap::qlogp_): q[k] =
+// round(log(p[k] + 1e-6) * kLogScale) as int16 (|log| <= 13.82, so |q| <= 28295), abs error
+// <= 1 / (2 kLogScale) = 2.4e-4 per class, hence <= 2.4e-4 on a KL; a row is 32 int16 = one
+// cache line for M <= 30 (instead of 2-3 lines of float32), and its last 4 bytes hold the
+// point's exact self term sum_k p[k] log(p[k] + 1e-6) as a float.
+constexpr float kLogScale = 2048.0f;
+
+inline float row_self(const int16_t* q, int W) {
+  float v;
+  std::memcpy(&v, q + W - 2, sizeof v);
+  return v;
+}
+
+// qlogp row (and self term) of the points idx[0..n) from their probability rows.
+NF_CLONES void log_rows(const RowStore<float>& probs, RowStore<int16_t>& qlogp, const int32_t* idx, size_t n, int M) {
   constexpr size_t kAhead = 4;  // the rows are scattered: request them early
+  const int W = qlogp.width();
+  float lp[4096];
   for (size_t s = 0; s < n; ++s) {
     if (s + kAhead < n) {
       const float* a = probs.row(idx[s + kAhead]);
       __builtin_prefetch(a);
       __builtin_prefetch(a + M - 1);
-      float* b = logp.row(idx[s + kAhead]);
-      __builtin_prefetch(b, 1);
-      __builtin_prefetch(b + M - 1, 1);
+      __builtin_prefetch(qlogp.row(idx[s + kAhead]), 1);
     }
     const float* __restrict p = probs.row(idx[s]);
-    float* __restrict lp = logp.row(idx[s]);
+    int16_t* __restrict q = qlogp.row(idx[s]);
     for (int k = 0; k < M; ++k) lp[k] = fast_log(p[k] + PointMap::kLogEps);
+    const float self = lane_sum(M, [p, &lp](int k) { return p[k] * lp[k]; });
+    // Round to nearest: lp * scale <= 0.5 always (p <= 1), so truncating x - 0.5 toward zero
+    // rounds x.
+    for (int k = 0; k < M; ++k) q[k] = int16_t(int32_t(lp[k] * kLogScale - 0.5f));
+    for (int k = M; k < W - 2; ++k) q[k] = 0;
+    std::memcpy(q + W - 2, &self, sizeof self);
   }
 }
 
-// out[i] = max over the links j of i of KL(p_i || p_j) (0 without links) for i in idx[0..n).
-NF_CLONES void kl_rows(const RowStore<float>& probs, const RowStore<float>& logp, const RowStore<int32_t>& links,
+// out[i] = max over the links j of i of KL(p_i || p_j) (0 without links) for i in idx[0..n):
+// self_i - sum_k p_i[k] q_j[k] / kLogScale.
+NF_CLONES void kl_rows(const RowStore<float>& probs, const RowStore<int16_t>& qlogp, const RowStore<int32_t>& links,
                        const int32_t* idx, size_t n, int M, RowStore<float>& out) {
   // The rows are scattered in memory, so they are requested early, in two stages: the point's
-  // own rows (links, probs, log-probs) kFar places ahead, the log-prob rows of its links
+  // own rows (links, probs, self term) kFar places ahead, the log-prob rows of its links
   // kNear places ahead (its link row has arrived by then). A row of M floats is not aligned
   // to a cache line: both ends are requested.
   constexpr size_t kFar = 8, kNear = 4;
-  auto both_ends = [M](const float* row) {
-    __builtin_prefetch(row);
-    __builtin_prefetch(row + M - 1);
-  };
+  const int W = qlogp.width();
   for (size_t s = 0; s < n; ++s) {
     if (s + kFar < n) {
       const int32_t a = idx[s + kFar];
       __builtin_prefetch(links.row(a));
-      both_ends(probs.row(a));
-      both_ends(logp.row(a));
+      __builtin_prefetch(probs.row(a));
+      __builtin_prefetch(probs.row(a) + M - 1);
+      __builtin_prefetch(qlogp.row(a) + W - 2);
     }
     if (s + kNear < n) {
       const int32_t* la = links.row(idx[s + kNear]);
       for (int o = 0; o < PointMap::kOctants; ++o)
-        if (la[o] >= 0) both_ends(logp.row(la[o]));
+        if (la[o] >= 0) {
+          __builtin_prefetch(qlogp.row(la[o]));
+          __builtin_prefetch(qlogp.row(la[o]) + M - 1);
+        }
     }
     const int32_t i = idx[s];
     const float* p = probs.row(i);
-    const float* lp = logp.row(i);
-    const float self = lane_sum(M, [p, lp](int k) { return p[k] * lp[k]; });
+    const float self = row_self(qlogp.row(i), W);
     float best = 0.0f;
     bool any = false;
     const int32_t* L = links.row(i);
     for (int o = 0; o < PointMap::kOctants; ++o) {
       const int32_t j = L[o];
       if (j < 0) continue;
-      const float* lq = logp.row(j);
-      const float kl = self - lane_sum(M, [p, lq](int k) { return p[k] * lq[k]; });
+      const int16_t* lq = qlogp.row(j);
+      const float kl = self - lane_sum(M, [p, lq](int k) { return p[k] * float(lq[k]); }) * (1.0f / kLogScale);
       if (!any || kl > best) best = kl;
       any = true;
     }
@@ -187,26 +207,90 @@ NF_CLONES void kl_rows(const RowStore<float>& probs, const RowStore<float>& logp
 #define NF_HAVE_AVX2_KL 1
 // kl_rows for AVX2 machines, chosen at run time (the wheel's baseline is SSE2): the 8
 // neighbour dot products of a point are accumulated in 8 registers and reduced together with
-// a horizontal-add tree, and the row tail (M % 8 classes) is read with a masked load, so a
-// point costs about 3 loads and 3 multiply-adds per row instead of a scalar tail and a
-// reduction per link. Same sums up to the order of the additions.
-// 8 lanes of partial sums of a[k] * b[k], k < 8 * full + tail.
-__attribute__((target("avx2"))) inline __m256 dot8(const float* a, const float* b, int full, int tail, __m256i tmask) {
-  __m256 acc = _mm256_setzero_ps();
-  for (int k = 0; k < full; ++k)
-    acc = _mm256_add_ps(acc, _mm256_mul_ps(_mm256_loadu_ps(a + 8 * k), _mm256_loadu_ps(b + 8 * k)));
-  if (tail)
-    acc = _mm256_add_ps(acc, _mm256_mul_ps(_mm256_maskload_ps(a + 8 * full, tmask), _mm256_maskload_ps(b + 8 * full, tmask)));
-  return acc;
+// a horizontal-add tree, and the row tail (M % 8 classes) of p is read with a masked load
+// (zeros), so a point costs about 2 loads, a conversion and a multiply-add per 8 classes and
+// link. The quantised rows are read whole 8 at a time: lanes past M read the row's padding
+// (finite values) and are multiplied by the zero lanes of p. Same sums up to the order of the
+// additions.
+__attribute__((target("avx2"))) inline __m256 madd(__m256 a, __m256 b, float c) {
+  return _mm256_add_ps(_mm256_set1_ps(c), _mm256_mul_ps(a, b));  // no FMA: as the scalar code
 }
 
-__attribute__((target("avx2"))) void kl_rows_avx2(const RowStore<float>& probs, const RowStore<float>& logp,
-                                                  const RowStore<int32_t>& links, const int32_t* idx, size_t n,
-                                                  int M, RowStore<float>& out) {
-  const int full = M / 8, tail = M % 8;
+// fast_log of 8 lanes: the same float operations as fast_log, so the same values.
+__attribute__((target("avx2"))) inline __m256 fast_log8(__m256 x) {
+  const __m256i u = _mm256_castps_si256(x);
+  const __m256 e = _mm256_cvtepi32_ps(_mm256_sub_epi32(_mm256_srli_epi32(u, 23), _mm256_set1_epi32(127)));
+  const __m256 m = _mm256_castsi256_ps(
+      _mm256_or_si256(_mm256_and_si256(u, _mm256_set1_epi32(0x007fffff)), _mm256_set1_epi32(0x3f800000)));
+  const __m256 one = _mm256_set1_ps(1.0f);
+  const __m256 s = _mm256_div_ps(_mm256_sub_ps(m, one), _mm256_add_ps(m, one));
+  const __m256 s2 = _mm256_mul_ps(s, s);
+  __m256 t = _mm256_set1_ps(2.0f / 13);
+  t = madd(s2, t, 2.0f / 11);
+  t = madd(s2, t, 2.0f / 9);
+  t = madd(s2, t, 2.0f / 7);
+  t = madd(s2, t, 2.0f / 5);
+  t = madd(s2, t, 2.0f / 3);
+  t = madd(s2, t, 2.0f);
+  return _mm256_add_ps(_mm256_mul_ps(e, _mm256_set1_ps(0.693147180559945f)), _mm256_mul_ps(s, t));
+}
+
+// log_rows for AVX2 machines: 8 classes at a time, the row tail read with a masked load
+// (zeros: they add 0 to the self term and give finite padding that the KL multiplies by 0).
+__attribute__((target("avx2"))) void log_rows_avx2(const RowStore<float>& probs, RowStore<int16_t>& qlogp,
+                                                   const int32_t* idx, size_t n, int M) {
+  constexpr size_t kAhead = 4;
+  const int W = qlogp.width();
+  const int nch = (M + 7) / 8, tail = M % 8;
   alignas(32) int32_t mask_bits[8];
-  for (int l = 0; l < 8; ++l) mask_bits[l] = l < tail ? -1 : 0;
+  for (int l = 0; l < 8; ++l) mask_bits[l] = (tail == 0 || l < tail) ? -1 : 0;
   const __m256i tmask = _mm256_load_si256(reinterpret_cast<const __m256i*>(mask_bits));
+  const __m256 eps = _mm256_set1_ps(PointMap::kLogEps), scale = _mm256_set1_ps(kLogScale), half = _mm256_set1_ps(0.5f);
+  for (size_t s = 0; s < n; ++s) {
+    if (s + kAhead < n) {
+      const float* a = probs.row(idx[s + kAhead]);
+      __builtin_prefetch(a);
+      __builtin_prefetch(a + M - 1);
+      __builtin_prefetch(qlogp.row(idx[s + kAhead]), 1);
+    }
+    const float* p = probs.row(idx[s]);
+    int16_t* q = qlogp.row(idx[s]);
+    __m256 acc = _mm256_setzero_ps();
+    for (int c = 0; c < nch; ++c) {
+      const __m256 pc = c == nch - 1 ? _mm256_maskload_ps(p + 8 * c, tmask) : _mm256_loadu_ps(p + 8 * c);
+      const __m256 v = fast_log8(_mm256_add_ps(pc, eps));
+      acc = _mm256_add_ps(acc, _mm256_mul_ps(pc, v));
+      // Round to nearest: v * scale <= 0.5 (p <= 1), so truncating x - 0.5 rounds x.
+      const __m256i qi = _mm256_cvttps_epi32(_mm256_sub_ps(_mm256_mul_ps(v, scale), half));
+      _mm_storeu_si128(reinterpret_cast<__m128i*>(q + 8 * c),
+                       _mm_packs_epi32(_mm256_castsi256_si128(qi), _mm256_extracti128_si256(qi, 1)));
+    }
+    for (int k = 8 * nch; k < W - 2; ++k) q[k] = 0;
+    __m128 h = _mm_add_ps(_mm256_castps256_ps128(acc), _mm256_extractf128_ps(acc, 1));
+    h = _mm_add_ps(h, _mm_movehl_ps(h, h));
+    h = _mm_add_ss(h, _mm_shuffle_ps(h, h, 1));
+    const float self = _mm_cvtss_f32(h);
+    std::memcpy(q + W - 2, &self, sizeof self);
+  }
+}
+
+// Classes 8c..8c+7 of a quantised row as floats.
+__attribute__((target("avx2"))) inline __m256 qchunk(const int16_t* row, int c) {
+  return _mm256_cvtepi32_ps(_mm256_cvtepi16_epi32(_mm_loadu_si128(reinterpret_cast<const __m128i*>(row + 8 * c))));
+}
+
+// NCH = ceil(M / 8) chunks of 8 classes known at compile time (0: any M, a run-time loop):
+// then p's chunks and the 8 accumulators stay in registers.
+template <int NCH>
+__attribute__((target("avx2"))) void kl_rows_avx2_t(const RowStore<float>& probs, const RowStore<int16_t>& qlogp,
+                                                    const RowStore<int32_t>& links, const int32_t* idx, size_t n,
+                                                    int M, RowStore<float>& out) {
+  const int full = M / 8, tail = M % 8;
+  const int W = qlogp.width();
+  alignas(32) int32_t mask_bits[8];
+  for (int l = 0; l < 8; ++l) mask_bits[l] = (tail == 0 || l < tail) ? -1 : 0;
+  const __m256i tmask = _mm256_load_si256(reinterpret_cast<const __m256i*>(mask_bits));
+  const __m256 neg_inf = _mm256_set1_ps(-std::numeric_limits<float>::infinity());
   constexpr size_t kFar = 8, kNear = 4;
   for (size_t s = 0; s < n; ++s) {
     if (s + kFar < n) {
@@ -214,44 +298,67 @@ __attribute__((target("avx2"))) void kl_rows_avx2(const RowStore<float>& probs, 
       __builtin_prefetch(links.row(a));
       __builtin_prefetch(probs.row(a));
       __builtin_prefetch(probs.row(a) + M - 1);
-      __builtin_prefetch(logp.row(a));
-      __builtin_prefetch(logp.row(a) + M - 1);
+      __builtin_prefetch(qlogp.row(a) + W - 2);
     }
     if (s + kNear < n) {
       const int32_t* la = links.row(idx[s + kNear]);
       for (int o = 0; o < PointMap::kOctants; ++o)
         if (la[o] >= 0) {
-          __builtin_prefetch(logp.row(la[o]));
-          __builtin_prefetch(logp.row(la[o]) + M - 1);
+          __builtin_prefetch(qlogp.row(la[o]));
+          if (W > 32) __builtin_prefetch(qlogp.row(la[o]) + M - 1);
         }
     }
     const int32_t i = idx[s];
     const float* p = probs.row(i);
-    const float* lp = logp.row(i);
+    const int16_t* lp = qlogp.row(i);
     const int32_t* L = links.row(i);
+    const __m256i Lv = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(L));
+    const __m256 valid = _mm256_castsi256_ps(_mm256_cmpgt_epi32(Lv, _mm256_set1_epi32(-1)));
+    const int16_t* q[PointMap::kOctants];
+    for (int o = 0; o < PointMap::kOctants; ++o) q[o] = L[o] >= 0 ? qlogp.row(L[o]) : lp;  // missing: masked out
     __m256 acc[PointMap::kOctants];
-    alignas(32) int32_t valid_bits[PointMap::kOctants];
-    for (int o = 0; o < PointMap::kOctants; ++o) {
-      const int32_t j = L[o];
-      valid_bits[o] = j >= 0 ? -1 : 0;
-      acc[o] = dot8(p, j >= 0 ? logp.row(j) : lp, full, tail, tmask);  // a missing link: masked out below
+    if (NCH > 0) {
+#pragma GCC unroll 4
+      for (int c = 0; c < (NCH > 0 ? NCH : 1); ++c) {
+        const __m256 pc = c == NCH - 1 ? _mm256_maskload_ps(p + 8 * c, tmask) : _mm256_loadu_ps(p + 8 * c);
+#pragma GCC unroll 8
+        for (int o = 0; o < PointMap::kOctants; ++o) {
+          const __m256 prod = _mm256_mul_ps(pc, qchunk(q[o], c));
+          acc[o] = c == 0 ? prod : _mm256_add_ps(acc[o], prod);
+        }
+      }
+    } else {
+      for (int o = 0; o < PointMap::kOctants; ++o) acc[o] = _mm256_setzero_ps();
+      for (int c = 0; c < full + (tail != 0); ++c) {
+        const __m256 pc = c == full ? _mm256_maskload_ps(p + 8 * c, tmask) : _mm256_loadu_ps(p + 8 * c);
+        for (int o = 0; o < PointMap::kOctants; ++o) acc[o] = _mm256_add_ps(acc[o], _mm256_mul_ps(pc, qchunk(q[o], c)));
+      }
     }
-    const __m256 self_v = dot8(p, lp, full, tail, tmask);
-    __m128 sh = _mm_add_ps(_mm256_castps256_ps128(self_v), _mm256_extractf128_ps(self_v, 1));
-    sh = _mm_add_ps(sh, _mm_movehl_ps(sh, sh));
-    sh = _mm_add_ss(sh, _mm_shuffle_ps(sh, sh, 1));
-    const float self = _mm_cvtss_f32(sh);
+    const float self = row_self(lp, W);
     // sums[o] = total of acc[o]: hadd tree, then the two 128-bit halves added.
     const __m256 t0 = _mm256_hadd_ps(_mm256_hadd_ps(acc[0], acc[1]), _mm256_hadd_ps(acc[2], acc[3]));
     const __m256 t1 = _mm256_hadd_ps(_mm256_hadd_ps(acc[4], acc[5]), _mm256_hadd_ps(acc[6], acc[7]));
     const __m256 sums = _mm256_add_ps(_mm256_permute2f128_ps(t0, t1, 0x20), _mm256_permute2f128_ps(t0, t1, 0x31));
-    const __m256 kl = _mm256_sub_ps(_mm256_set1_ps(self), sums);
-    const __m256 valid = _mm256_castsi256_ps(_mm256_load_si256(reinterpret_cast<const __m256i*>(valid_bits)));
-    alignas(32) float klv[8];
-    _mm256_store_ps(klv, _mm256_blendv_ps(_mm256_set1_ps(-std::numeric_limits<float>::infinity()), kl, valid));
-    float best = klv[0];
-    for (int o = 1; o < 8; ++o) best = klv[o] > best ? klv[o] : best;
+    const __m256 kl = _mm256_sub_ps(_mm256_set1_ps(self), _mm256_mul_ps(sums, _mm256_set1_ps(1.0f / kLogScale)));
+    // The maximum over the valid lanes (-inf elsewhere), reduced in registers.
+    __m256 m8 = _mm256_blendv_ps(neg_inf, kl, valid);
+    __m128 m4 = _mm_max_ps(_mm256_castps256_ps128(m8), _mm256_extractf128_ps(m8, 1));
+    m4 = _mm_max_ps(m4, _mm_movehl_ps(m4, m4));
+    m4 = _mm_max_ss(m4, _mm_shuffle_ps(m4, m4, 1));
+    const float best = _mm_cvtss_f32(m4);
     out[i] = best == -std::numeric_limits<float>::infinity() ? 0.0f : best;
+  }
+}
+
+__attribute__((target("avx2"))) void kl_rows_avx2(const RowStore<float>& probs, const RowStore<int16_t>& qlogp,
+                                                  const RowStore<int32_t>& links, const int32_t* idx, size_t n,
+                                                  int M, RowStore<float>& out) {
+  switch ((M + 7) / 8) {
+    case 1: return kl_rows_avx2_t<1>(probs, qlogp, links, idx, n, M, out);
+    case 2: return kl_rows_avx2_t<2>(probs, qlogp, links, idx, n, M, out);
+    case 3: return kl_rows_avx2_t<3>(probs, qlogp, links, idx, n, M, out);
+    case 4: return kl_rows_avx2_t<4>(probs, qlogp, links, idx, n, M, out);
+    default: return kl_rows_avx2_t<0>(probs, qlogp, links, idx, n, M, out);
   }
 }
 #endif
@@ -295,7 +402,7 @@ constexpr double kMaxCoordinate = 1.0e5;
 
 PointMap::PointMap(const PointMapConfig& c)
     : cfg_(c), M_(c.num_classes), grid_(c.block_size), xyz_(3), probs_(c.num_classes),
-      logp_(c.num_classes), links_(kOctants), consistency_(1), flags_(1),
+      qlogp_(c.num_classes + 2 <= 32 ? 32 : (c.num_classes + 2 + 15) / 16 * 16), links_(kOctants), consistency_(1), flags_(1),
       call_head_(kCallBuckets, -1) {
   if (c.num_classes < 1 || c.num_classes > 4096)
     throw InputError("num_classes must be in [1, 4096], got " + std::to_string(c.num_classes));
@@ -649,7 +756,7 @@ int32_t PointMap::append(float px, float py, float pz, const float* p) {
   xyz[1] = py;
   xyz[2] = pz;
   std::memcpy(probs_.push_row(), p, sizeof(float) * M_);
-  logp_.push_row();  // filled by refresh_consistency
+  qlogp_.push_row();  // filled by refresh_consistency
   int32_t* l = links_.push_row();
   std::fill(l, l + kOctants, -1);
   *consistency_.push_row() = 0.0f;
@@ -752,7 +859,20 @@ void PointMap::refresh_consistency() {
 #ifdef NF_PROFILE
   double t_last = nowt(); g_n[0]++; g_n[1] += dirty_probs_.size();
 #endif
-  log_rows(probs_, logp_, dirty_probs_.data(), dirty_probs_.size(), M_);
+#ifdef NF_HAVE_AVX2_KL
+#ifdef NF_FORCE_BASELINE  // test builds: the baseline kernels on any machine
+  static const bool avx2 = false;
+#else
+  static const bool avx2 = __builtin_cpu_supports("avx2");
+#endif
+  if (avx2) {
+    log_rows_avx2(probs_, qlogp_, dirty_probs_.data(), dirty_probs_.size(), M_);
+  } else {
+    log_rows(probs_, qlogp_, dirty_probs_.data(), dirty_probs_.size(), M_);
+  }
+#else
+  log_rows(probs_, qlogp_, dirty_probs_.data(), dirty_probs_.size(), M_);
+#endif
   PROF(0);
   const int64_t P = size();
   // A point's KL is stale if its probabilities or links changed, or if the probabilities of a
@@ -785,14 +905,13 @@ void PointMap::refresh_consistency() {
   }
   PROF(1);
 #ifdef NF_HAVE_AVX2_KL
-  static const bool avx2 = __builtin_cpu_supports("avx2");
   if (avx2) {
-    kl_rows_avx2(probs_, logp_, links_, stale_.data(), count, M_, consistency_);
+    kl_rows_avx2(probs_, qlogp_, links_, stale_.data(), count, M_, consistency_);
   } else {
-    kl_rows(probs_, logp_, links_, stale_.data(), count, M_, consistency_);
+    kl_rows(probs_, qlogp_, links_, stale_.data(), count, M_, consistency_);
   }
 #else
-  kl_rows(probs_, logp_, links_, stale_.data(), count, M_, consistency_);
+  kl_rows(probs_, qlogp_, links_, stale_.data(), count, M_, consistency_);
 #endif
   PROF(2);
 #ifdef NF_PROFILE
@@ -903,7 +1022,7 @@ size_t PointMap::nbytes() const {
                           call_next_.capacity() + call_touched_.capacity()) * sizeof(int32_t) +
                          (target_d2_.capacity() + inv_sum_.capacity() + call_xyz_.capacity()) * sizeof(float) +
                          changed_.capacity() + cand_.capacity() * sizeof(Candidate);
-  return xyz_.nbytes() + probs_.nbytes() + logp_.nbytes() + links_.nbytes() +
+  return xyz_.nbytes() + probs_.nbytes() + qlogp_.nbytes() + links_.nbytes() +
          consistency_.nbytes() + flags_.nbytes() +
          (dirty_probs_.capacity() + dirty_links_.capacity()) * sizeof(int32_t) +
          grid_.nbytes() + scratch + sizeof(*this);
@@ -913,7 +1032,7 @@ void PointMap::clear() {
   grid_.clear();
   xyz_.clear();
   probs_.clear();
-  logp_.clear();
+  qlogp_.clear();
   links_.clear();
   consistency_.clear();
   flags_.clear();

@@ -129,7 +129,9 @@ class PointMap {
   BlockGrid grid_;
   RowStore<float> xyz_;          // P rows of 3
   RowStore<float> probs_;        // P rows of M, each sums to 1
-  RowStore<float> logp_;         // P rows of M: log(probs + 1e-6), valid unless probs-dirty
+  // P rows of W int16 (W = 32 for M <= 30: one cache line): round(log(probs + 1e-6) * 2048)
+  // and, in the last 4 bytes, the float sum_k p_k log(p_k + 1e-6); valid unless probs-dirty.
+  RowStore<int16_t> qlogp_;
   RowStore<int32_t> links_;      // P rows of 8, -1 = no link
   RowStore<float> consistency_;  // valid unless dirty
   RowStore<uint8_t> flags_;      // bit 0: probs changed, bit 1: links changed

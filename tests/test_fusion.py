@@ -94,7 +94,9 @@ def test_lazy_consistency_follows_fusion_of_linked_points():
     m.integrate(np.array([[0.101, 0, 0]], np.float32), np.array([[0, 0, 1]], np.float32))
     after = m.consistency
     assert after[0] > before[0] + 0.6  # KL([1,0,0] || [.5,0,.5]) = log 2
-    np.testing.assert_allclose(after, reference_consistency(m.probs, m.links), atol=1e-4)
+    # The KL reads log-probabilities quantised to 1/2048 (csrc/point_map.cpp, kLogScale): the
+    # error is at most 2.4e-4.
+    np.testing.assert_allclose(after, reference_consistency(m.probs, m.links), atol=5e-4)
 
 
 def test_invariants_on_a_surface_stream():
