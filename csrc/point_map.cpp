@@ -350,6 +350,77 @@ __attribute__((target("avx2"))) void kl_rows_avx2_t(const RowStore<float>& probs
   }
 }
 
+// Paper eq. 1 for one row: s = normalise(max(s, in * inv)) per class, with the same float
+// operations in the same order as the portable code (lane_sum's 8 lanes and its reduction
+// tree), so bit for bit the same values; the tail lanes are masked (zeros in, nothing out).
+// Returns whether any bit of s changed. NCH = ceil(M / 8) at compile time, or 0 for any M.
+template <int NCH>
+__attribute__((target("avx2"))) bool fuse_row_avx2_t(float* s, const float* in, float inv, int M) {
+  const int nch = NCH > 0 ? NCH : (M + 7) / 8, tail = M % 8;
+  alignas(32) int32_t mask_bits[8];
+  for (int l = 0; l < 8; ++l) mask_bits[l] = (tail == 0 || l < tail) ? -1 : 0;
+  const __m256i tmask = _mm256_load_si256(reinterpret_cast<const __m256i*>(mask_bits));
+  const __m256 vinv = _mm256_set1_ps(inv);
+  constexpr int kMaxStatic = 4;
+  __m256 f[NCH > 0 ? NCH : kMaxStatic];
+  if (NCH > 0) {
+    __m256 acc = _mm256_setzero_ps();
+#pragma GCC unroll 4
+    for (int c = 0; c < nch; ++c) {
+      const bool last = c == nch - 1;
+      const __m256 sv = last ? _mm256_maskload_ps(s + 8 * c, tmask) : _mm256_loadu_ps(s + 8 * c);
+      const __m256 pv = _mm256_mul_ps(last ? _mm256_maskload_ps(in + 8 * c, tmask) : _mm256_loadu_ps(in + 8 * c), vinv);
+      f[c] = _mm256_max_ps(sv, pv);  // sv > pv ? sv : pv, as the portable code
+      acc = _mm256_add_ps(acc, f[c]);
+    }
+    __m128 b = _mm_add_ps(_mm256_castps256_ps128(acc), _mm256_extractf128_ps(acc, 1));  // a0+a4, a1+a5, ...
+    b = _mm_hadd_ps(b, b);                                                                // (a0+a4)+(a1+a5), ...
+    const float sum = _mm_cvtss_f32(_mm_add_ss(b, _mm_shuffle_ps(b, b, 1)));
+    const __m256 vn = _mm256_set1_ps(1.0f / sum);
+    __m256i diff = _mm256_setzero_si256();
+#pragma GCC unroll 4
+    for (int c = 0; c < nch; ++c) {
+      const bool last = c == nch - 1;
+      const __m256 v = _mm256_mul_ps(f[c], vn);
+      const __m256 old = last ? _mm256_maskload_ps(s + 8 * c, tmask) : _mm256_loadu_ps(s + 8 * c);
+      diff = _mm256_or_si256(diff, _mm256_xor_si256(_mm256_castps_si256(v), _mm256_castps_si256(old)));
+      if (last) {
+        _mm256_maskstore_ps(s + 8 * c, tmask, v);
+      } else {
+        _mm256_storeu_ps(s + 8 * c, v);
+      }
+    }
+    return !_mm256_testz_si256(diff, diff);
+  }
+  // Any M: the portable code.
+  float fused[4096];
+  for (int k = 0; k < M; ++k) {
+    const float p = in[k] * inv;
+    fused[k] = s[k] > p ? s[k] : p;
+  }
+  const float invs = 1.0f / lane_sum(M, [&fused](int k) { return fused[k]; });
+  uint32_t d = 0;
+  for (int k = 0; k < M; ++k) {
+    const float v = fused[k] * invs;
+    uint32_t a, b;
+    std::memcpy(&a, &v, sizeof a);
+    std::memcpy(&b, &s[k], sizeof b);
+    d |= a ^ b;
+    s[k] = v;
+  }
+  return d != 0;
+}
+
+__attribute__((target("avx2"))) bool fuse_row_avx2(float* s, const float* in, float inv, int M) {
+  switch ((M + 7) / 8) {
+    case 1: return fuse_row_avx2_t<1>(s, in, inv, M);
+    case 2: return fuse_row_avx2_t<2>(s, in, inv, M);
+    case 3: return fuse_row_avx2_t<3>(s, in, inv, M);
+    case 4: return fuse_row_avx2_t<4>(s, in, inv, M);
+    default: return fuse_row_avx2_t<0>(s, in, inv, M);
+  }
+}
+
 __attribute__((target("avx2"))) void kl_rows_avx2(const RowStore<float>& probs, const RowStore<int16_t>& qlogp,
                                                   const RowStore<int32_t>& links, const int32_t* idx, size_t n,
                                                   int M, RowStore<float>& out) {
@@ -362,6 +433,38 @@ __attribute__((target("avx2"))) void kl_rows_avx2(const RowStore<float>& probs, 
   }
 }
 #endif
+
+// The portable fuse of one row (see fuse_row_avx2_t): returns whether any bit changed.
+bool fuse_row(float* s, const float* in, float inv, int M) {
+  // Paper eq. 1: per-class max over views, then normalise.
+  float fused[4096];
+  for (int k = 0; k < M; ++k) {
+    const float p = in[k] * inv;
+    fused[k] = s[k] > p ? s[k] : p;
+  }
+  const float invs = 1.0f / lane_sum(M, [&fused](int k) { return fused[k]; });
+  // Changed bits (not values, so the loop vectorises; a -0.0 for 0.0 only costs a refresh).
+  uint32_t diff = 0;
+  for (int k = 0; k < M; ++k) {
+    const float v = fused[k] * invs;
+    uint32_t a, b;
+    std::memcpy(&a, &v, sizeof a);
+    std::memcpy(&b, &s[k], sizeof b);
+    diff |= a ^ b;
+    s[k] = v;
+  }
+  return diff != 0;
+}
+
+// Whether the AVX2 kernels are used (chosen once, at run time).
+bool use_avx2() {
+#if defined(NF_HAVE_AVX2_KL) && !defined(NF_FORCE_BASELINE)
+  static const bool avx2 = __builtin_cpu_supports("avx2");
+  return avx2;
+#else
+  return false;  // NF_FORCE_BASELINE: test builds run the baseline kernels on any machine
+#endif
+}
 
 inline float square32(double r) {
   const float f = static_cast<float>(r);
@@ -399,6 +502,23 @@ constexpr uint8_t kLinksChanged = 2;
 constexpr double kMaxCoordinate = 1.0e5;
 
 }  // namespace
+
+#ifdef NF_PROFILE
+}  // namespace navfusion
+#include <chrono>
+#include <cstdio>
+namespace navfusion {
+static double g_t[4], g_it[6]; static long g_n[4], g_calls;
+static double nowt() { return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count(); }
+struct ProfPrint { ~ProfPrint() {
+  fprintf(stderr, "refreshes %ld: log %.3f ms (%ld rows) scan %.3f ms kl %.3f ms (%ld stale) per refresh\n", g_n[0], g_t[0]/g_n[0]*1e3, g_n[1]/g_n[0], g_t[1]/g_n[0]*1e3, g_t[2]/g_n[0]*1e3, g_n[2]/g_n[0]);
+  fprintf(stderr, "integrate %ld calls, us/call: validate %.1f nearest %.1f resolve %.1f fuse/append %.1f link %.1f\n", g_calls, g_it[0]/g_calls*1e6, g_it[1]/g_calls*1e6, g_it[2]/g_calls*1e6, g_it[3]/g_calls*1e6, g_it[4]/g_calls*1e6); } } g_pp;
+#define PROF(k) do { double t_ = nowt(); g_t[k] += t_ - t_last; t_last = t_; } while (0)
+#define IPROF(k) do { double t_ = nowt(); g_it[k] += t_ - t_last; t_last = t_; } while (0)
+#else
+#define PROF(k) do {} while (0)
+#define IPROF(k) do {} while (0)
+#endif
 
 PointMap::PointMap(const PointMapConfig& c)
     : cfg_(c), M_(c.num_classes), grid_(c.block_size), xyz_(3), probs_(c.num_classes),
@@ -632,12 +752,18 @@ IntegrateStats PointMap::integrate(const float* points, const float* probs, int6
   // 4. links of the new points: every link is the lexicographic minimum of (d2, index) over
   //    its candidates, so the order of the updates does not matter.
   // Phases 1-2 change nothing, so bad input and capacity are refused before any change.
+#ifdef NF_PROFILE
+  double t_last = nowt(); g_calls++;
+#endif
   inv_sum_.resize(size_t(n));
   validate(points, probs, n, inv_sum_.data());
+  IPROF(0);
   target_.resize(size_t(n));
   target_d2_.resize(size_t(n));
   nearest_stored(points, n, target_.data(), target_d2_.data());
+  IPROF(1);
   const int64_t would = resolve_within_call(points, n, target_.data(), target_d2_.data());
+  IPROF(2);
   if (size() + would > cfg_.max_points)
     throw CapacityError("integrate would store " + std::to_string(size() + would) +
                         " points, more than max_points = " + std::to_string(cfg_.max_points));
@@ -655,14 +781,16 @@ IntegrateStats PointMap::integrate(const float* points, const float* probs, int6
     }
     const float* in = probs + r * M_;
     const float inv = inv_sum_[r];
-    for (int k = 0; k < M_; ++k) p[k] = in[k] * inv;
     if (target_[r] >= 0) {
-      fuse_into(target_[r], p.data());
+      fuse_into(target_[r], in, inv);
     } else {
+      for (int k = 0; k < M_; ++k) p[k] = in[k] * inv;
       append(points[r * 3], points[r * 3 + 1], points[r * 3 + 2], p.data());
     }
   }
+  IPROF(3);
   link_new_points(first_new, static_cast<int32_t>(size()));
+  IPROF(4);
   return stats;
 }
 
@@ -725,23 +853,12 @@ void PointMap::insert_unmerged(const float* points, const float* probs, int64_t 
   link_new_points(first_new, static_cast<int32_t>(size()));
 }
 
-void PointMap::fuse_into(int32_t q, const float* p) {
-  // Paper eq. 1: per-class max over views, then normalise.
-  float* s = probs_.row(q);
-  float fused[4096];
-  for (int k = 0; k < M_; ++k) fused[k] = s[k] > p[k] ? s[k] : p[k];
-  const float inv = 1.0f / lane_sum(M_, [&fused](int k) { return fused[k]; });
-  // Changed bits (not values, so the loop vectorises; a -0.0 for 0.0 only costs a refresh).
-  uint32_t diff = 0;
-  for (int k = 0; k < M_; ++k) {
-    const float v = fused[k] * inv;
-    uint32_t a, b;
-    std::memcpy(&a, &v, sizeof a);
-    std::memcpy(&b, &s[k], sizeof b);
-    diff |= a ^ b;
-    s[k] = v;
-  }
-  const bool changed = diff != 0;
+void PointMap::fuse_into(int32_t q, const float* in, float inv) {
+#ifdef NF_HAVE_AVX2_KL
+  const bool changed = use_avx2() ? fuse_row_avx2(probs_.row(q), in, inv, M_) : fuse_row(probs_.row(q), in, inv, M_);
+#else
+  const bool changed = fuse_row(probs_.row(q), in, inv, M_);
+#endif
   // Unchanged probabilities (e.g. the same one-hot label again) leave the KL cache valid.
   if (changed && !(flags_[q] & kProbsChanged)) {
     flags_[q] |= kProbsChanged;
@@ -842,29 +959,13 @@ void PointMap::link_new_points(int32_t first, int32_t end) {
   }
 }
 
-#ifdef NF_PROFILE
-}  // namespace navfusion
-#include <chrono>
-#include <cstdio>
-namespace navfusion {
-static double g_t[4]; static long g_n[4];
-static double nowt() { return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count(); }
-struct ProfPrint { ~ProfPrint() { fprintf(stderr, "refreshes %ld: log %.3f ms (%ld rows) scan %.3f ms kl %.3f ms (%ld stale) per refresh\n", g_n[0], g_t[0]/g_n[0]*1e3, g_n[1]/g_n[0], g_t[1]/g_n[0]*1e3, g_t[2]/g_n[0]*1e3, g_n[2]/g_n[0]); } } g_pp;
-#define PROF(k) do { double t_ = nowt(); g_t[k] += t_ - t_last; t_last = t_; } while (0)
-#else
-#define PROF(k) do {} while (0)
-#endif
 void PointMap::refresh_consistency() {
   if (!consistency_dirty()) return;
 #ifdef NF_PROFILE
   double t_last = nowt(); g_n[0]++; g_n[1] += dirty_probs_.size();
 #endif
 #ifdef NF_HAVE_AVX2_KL
-#ifdef NF_FORCE_BASELINE  // test builds: the baseline kernels on any machine
-  static const bool avx2 = false;
-#else
-  static const bool avx2 = __builtin_cpu_supports("avx2");
-#endif
+  const bool avx2 = use_avx2();
   if (avx2) {
     log_rows_avx2(probs_, qlogp_, dirty_probs_.data(), dirty_probs_.size(), M_);
   } else {

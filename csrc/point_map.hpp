@@ -118,7 +118,8 @@ class PointMap {
   int32_t nearest_within_merge(float px, float py, float pz) const;
   void nearest_stored(const float* points, int64_t n, int32_t* best, float* best_d2) const;
   int64_t resolve_within_call(const float* points, int64_t n, int32_t* target, const float* best_d2);
-  void fuse_into(int32_t q, const float* p_normalised);
+  // Fuses input row `in` (1 / its sum: inv) into point q.
+  void fuse_into(int32_t q, const float* in, float inv);
   int32_t append(float px, float py, float pz, const float* p_normalised);
   void link_new_points(int32_t first, int32_t end);
   void mark_links_dirty(int32_t i);
