@@ -216,10 +216,11 @@ class BlockGrid {
     for (int a = 0; a < 3; ++a) {
       k[a] = block_of(p[a]);
       const double lo = p[a] - double(k[a]) * block_size_, hi = block_size_ - lo;
-      const bool down = lo < hi;
-      step[a] = down ? -1 : 1;
-      const double g = (down ? lo : hi) - kEps;
-      g2a[a] = g > 0.0 ? g * g : 0.0;
+      // Without branches (which side is nearer is a coin toss per row): minsd / maxsd and a
+      // flag, the same values as the selects they replace.
+      step[a] = 1 - 2 * int(lo < hi);
+      const double g = std::max(std::min(lo, hi) - kEps, 0.0);
+      g2a[a] = g * g;
     }
     const double r2 = (r + kEps) * (r + kEps);
     const double gx = g2a[0], gy = g2a[1], gz = g2a[2];
