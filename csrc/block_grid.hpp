@@ -120,12 +120,12 @@ class BlockGrid {
           const int32_t brick = find_brick(pack(kx, ky, kz));
           if (brick < 0) continue;
           const int32_t* slots = bricks_.row(brick);
+          // No pruning branches in x and y (they would be unpredictable): the test of each
+          // block below implies them, as every term is >= 0.
           for (int64_t bx = x0; bx <= x1; ++bx) {
             const double gx2 = g2[0][bx - lo[0]];
-            if (gx2 > r2) continue;
             for (int64_t by = y0; by <= y1; ++by) {
               const double gxy2 = gx2 + g2[1][by - lo[1]];
-              if (gxy2 > r2) continue;
               const int32_t* col = slots + local_index(bx, by, 0);
               for (int64_t bz = z0; bz <= z1; ++bz) {
                 const int32_t h = col[int(bz) & m];
@@ -333,8 +333,11 @@ class BlockGrid {
   // kEps so that rounding never prunes a block holding a point within range.
   double axis_gap(double v, int64_t k) const {
     const double lo = k * block_size_, hi = lo + block_size_;
-    const double g = v < lo ? lo - v : (v > hi ? v - hi : 0.0);
-    return g > kEps ? g - kEps : 0.0;
+    // max(lo - v, v - hi, 0) shrunk by kEps and clamped at 0: the same values as the selects
+    // v < lo ? lo - v : v > hi ? v - hi : 0 and g > kEps ? g - kEps : 0, without branches
+    // (where p lies among the blocks of a query is unpredictable).
+    const double g = std::max(std::max(lo - v, v - hi), 0.0);
+    return std::max(g - kEps, 0.0);
   }
 
   static int local_index(int64_t bx, int64_t by, int64_t bz) {

@@ -943,18 +943,26 @@ void PointMap::link_new_points(int32_t first, int32_t end) {
       c.cur = links_.row(c.j)[c.oj];
       if (c.cur >= 0) __builtin_prefetch(xyz_.row(c.cur));
     }
-    // 4. is i nearer to the old neighbour j than that link (ties: the lower index)?
+    // 4. is i nearer to the old neighbour j than that link (ties: the lower index)? Without
+    //    branching on the answer (a coin toss): the link is always written back, and j is
+    //    appended to the dirty list (room made first) and counted only when newly dirty.
+    size_t nd = dirty_links_.size();
+    dirty_links_.resize(nd + n);
+    int32_t* dl = dirty_links_.data();
     for (size_t k = 0; k < n; ++k) {
       const Candidate& c = cand_[k];
       if (c.j >= first) continue;
-      if (c.cur >= 0) {
-        const float* pk = xyz_.row(c.cur);
-        const float cur_d2 = dist2(c.qx, c.qy, c.qz, pk[0], pk[1], pk[2]);
-        if (c.d2 > cur_d2 || (c.d2 == cur_d2 && !(i < c.cur))) continue;
-      }
-      links_.row(c.j)[c.oj] = i;
-      mark_links_dirty(c.j);
+      const int32_t cur = c.cur;
+      const float* pk = xyz_.row(cur < 0 ? 0 : cur);
+      const float cur_d2 = dist2(c.qx, c.qy, c.qz, pk[0], pk[1], pk[2]);
+      const bool better = (cur < 0) | (c.d2 < cur_d2) | ((c.d2 == cur_d2) & (i < cur));
+      links_.row(c.j)[c.oj] = better ? i : cur;
+      uint8_t& f = flags_[c.j];
+      dl[nd] = c.j;
+      nd += better & !(f & kLinksChanged);
+      f |= better ? kLinksChanged : 0;
     }
+    dirty_links_.resize(nd);
     std::copy(own, own + kOctants, links_.row(i));
   }
 }
