@@ -712,20 +712,31 @@ int64_t PointMap::resolve_within_call(const float* points, int64_t n, int32_t* t
     int32_t best = target[r];
     float best_d2 = target_d2[r];
     if (added > 0) {
-      const int64_t x0 = cell(px - re), x1 = cell(px + re), y0 = cell(py - re), y1 = cell(py + re),
-                    z0 = cell(pz - re), z1 = cell(pz + re);
-      for (int64_t cx = x0; cx <= x1; ++cx)
-        for (int64_t cy = y0; cy <= y1; ++cy)
-          for (int64_t cz = z0; cz <= z1; ++cz)
-            for (int32_t e = call_head_[bucket(cx, cy, cz)]; e >= 0; e = call_next_[e]) {
-              const float* q = &call_xyz_[size_t(e) * 3];
-              const float d2 = dist2(px, py, pz, q[0], q[1], q[2]);
-              const int32_t j = first_new + e;
-              if (d2 < best_d2 || (d2 == best_d2 && best >= 0 && j < best)) {
-                best_d2 = d2;
-                best = j;
-              }
-            }
+      // The ball meets cells x0..x1 with x1 <= x0 + 1 per axis: always the 8 cells x0, x0 + 1
+      // (an extra cell is harmless, distances are exact), so the loops have fixed counts (1 or
+      // 2 cells per axis would be unpredictable); the bucket hashes are built from per-axis
+      // products.
+      const int64_t x0 = cell(px - re), y0 = cell(py - re), z0 = cell(pz - re);
+      const uint64_t hx[2] = {uint64_t(x0) * 0x9e3779b97f4a7c15ULL, uint64_t(x0 + 1) * 0x9e3779b97f4a7c15ULL};
+      const uint64_t hy[2] = {uint64_t(y0) * 0xc2b2ae3d27d4eb4fULL, uint64_t(y0 + 1) * 0xc2b2ae3d27d4eb4fULL};
+      const uint64_t hz[2] = {uint64_t(z0) * 0x165667b19e3779f9ULL, uint64_t(z0 + 1) * 0x165667b19e3779f9ULL};
+      int32_t heads[8];
+#pragma GCC unroll 8
+      for (int m = 0; m < 8; ++m) {
+        uint64_t k = hx[m >> 2] ^ hy[(m >> 1) & 1] ^ hz[m & 1];
+        k ^= k >> 29;
+        heads[m] = call_head_[int(k & (kCallBuckets - 1))];
+      }
+      for (int m = 0; m < 8; ++m)
+        for (int32_t e = heads[m]; e >= 0; e = call_next_[e]) {
+          const float* q = &call_xyz_[size_t(e) * 3];
+          const float d2 = dist2(px, py, pz, q[0], q[1], q[2]);
+          const int32_t j = first_new + e;
+          if (d2 < best_d2 || (d2 == best_d2 && best >= 0 && j < best)) {
+            best_d2 = d2;
+            best = j;
+          }
+        }
     }
     target[r] = best;
     if (best >= 0) continue;
