@@ -28,7 +28,7 @@ inline int octant(float ax, float ay, float az, float bx, float by, float bz) {
 }
 
 // A chunk's slots seen from p: d2[s] = dist2(p, slot s) (the same float32 operations, no FMA),
-// and (view_chunk) bit s of ge[a] / le[a] = slot coordinate a >= / <= p's, for octants. With
+// and (view_chunk) the octant codes of the slots seen from p and of p seen from them. With
 // SSE2 the 3 slots are one register: x and y are loaded with a neighbouring coordinate in
 // lane 3 (ignored), z from one float earlier and rotated, so no lane computes on a
 // non-coordinate. Elsewhere plain loops.
@@ -45,8 +45,8 @@ inline void chunk_dist2(const Chunk& ch, float px, float py, float pz, float* d2
 }
 struct SlotView {
   alignas(16) float d2[4];
-  unsigned ge[3], le[3];
-  unsigned in_range;  // bit s: lo2 <= d2[s] <= hi2
+  alignas(16) int32_t o[4], oj[4];  // octant of slot s seen from p (coordinates >=) and of p seen from it (<=)
+  unsigned in_range;                // bit s: lo2 <= d2[s] <= hi2
 };
 inline void view_chunk(const Chunk& ch, float px, float py, float pz, float lo2, float hi2, SlotView& v) {
   static_assert(Chunk::kCapacity == 3, "one SSE register per coordinate, lane 3 spare");
@@ -59,24 +59,22 @@ inline void view_chunk(const Chunk& ch, float px, float py, float pz, float lo2,
   const __m128 d2 = _mm_add_ps(_mm_add_ps(_mm_mul_ps(dx, dx), _mm_mul_ps(dy, dy)), _mm_mul_ps(dz, dz));
   _mm_store_ps(v.d2, d2);
   v.in_range = unsigned(_mm_movemask_ps(_mm_and_ps(_mm_cmpge_ps(d2, _mm_set1_ps(lo2)), _mm_cmple_ps(d2, _mm_set1_ps(hi2)))));
-  v.ge[0] = unsigned(_mm_movemask_ps(_mm_cmpge_ps(X, PX)));
-  v.ge[1] = unsigned(_mm_movemask_ps(_mm_cmpge_ps(Y, PY)));
-  v.ge[2] = unsigned(_mm_movemask_ps(_mm_cmpge_ps(Z, PZ)));
-  v.le[0] = unsigned(_mm_movemask_ps(_mm_cmple_ps(X, PX)));
-  v.le[1] = unsigned(_mm_movemask_ps(_mm_cmple_ps(Y, PY)));
-  v.le[2] = unsigned(_mm_movemask_ps(_mm_cmple_ps(Z, PZ)));
+  // Octant codes of all lanes at once: 4 [x >=] + 2 [y >=] + [z >=] from the comparison masks.
+  auto code = [](__m128 mx, __m128 my, __m128 mz) {
+    const __m128i c = _mm_or_si128(_mm_or_si128(_mm_and_si128(_mm_castps_si128(mx), _mm_set1_epi32(4)),
+                                                _mm_and_si128(_mm_castps_si128(my), _mm_set1_epi32(2))),
+                                   _mm_and_si128(_mm_castps_si128(mz), _mm_set1_epi32(1)));
+    return c;
+  };
+  _mm_store_si128(reinterpret_cast<__m128i*>(v.o), code(_mm_cmpge_ps(X, PX), _mm_cmpge_ps(Y, PY), _mm_cmpge_ps(Z, PZ)));
+  _mm_store_si128(reinterpret_cast<__m128i*>(v.oj), code(_mm_cmple_ps(X, PX), _mm_cmple_ps(Y, PY), _mm_cmple_ps(Z, PZ)));
 #else
-  const float p[3] = {px, py, pz};
-  const float* q[3] = {ch.x, ch.y, ch.z};
-  for (int a = 0; a < 3; ++a) v.ge[a] = v.le[a] = 0;
   v.in_range = 0;
   for (int s = 0; s < Chunk::kCapacity; ++s) {
     v.d2[s] = dist2(px, py, pz, ch.x[s], ch.y[s], ch.z[s]);
     v.in_range |= unsigned(v.d2[s] >= lo2 && v.d2[s] <= hi2) << s;
-    for (int a = 0; a < 3; ++a) {
-      v.ge[a] |= unsigned(q[a][s] >= p[a]) << s;
-      v.le[a] |= unsigned(q[a][s] <= p[a]) << s;
-    }
+    v.o[s] = octant(px, py, pz, ch.x[s], ch.y[s], ch.z[s]);
+    v.oj[s] = int(ch.x[s] <= px) << 2 | int(ch.y[s] <= py) << 1 | int(ch.z[s] <= pz);
   }
 #endif
 }
@@ -928,8 +926,8 @@ void PointMap::link_new_points(int32_t first, int32_t end) {
         c.qy = ch.y[s];
         c.qz = ch.z[s];
         // Octant of the slot seen from i (coordinates >= i's) and of i seen from the slot (<=).
-        c.o = int(((v.ge[0] >> s) & 1) << 2 | ((v.ge[1] >> s) & 1) << 1 | ((v.ge[2] >> s) & 1));
-        c.oj = int(((v.le[0] >> s) & 1) << 2 | ((v.le[1] >> s) & 1) << 1 | ((v.le[2] >> s) & 1));
+        c.o = v.o[s];
+        c.oj = v.oj[s];
         n += ((v.in_range >> s) & 1) & unsigned(ch.id[s] != i);
       }
     });
