@@ -49,8 +49,13 @@ class BlockGrid {
     table_keys_.assign(kInitialTable, kEmptyKey);
     table_vals_.assign(kInitialTable, -1);
     std::fill(cache_keys_, cache_keys_ + (1 << kCacheBits), kEmptyKey);
+    std::fill(empty_brick_, empty_brick_ + kBrickBlocks, -1);
     add_empty_chunk();
   }
+
+  // The lookup cache points into this object (empty_brick_): not copied or moved.
+  BlockGrid(const BlockGrid&) = delete;
+  BlockGrid& operator=(const BlockGrid&) = delete;
 
   double block_size() const { return block_size_; }
 
@@ -204,10 +209,9 @@ class BlockGrid {
 
   // The block slots that may hold a point within r of p (r must be small_radius): always 8
   // slot pointers (the own block, then the 7 neighbours on the near side), where a neighbour
-  // beyond r or in a missing brick points to a slot holding -1. Fewer mispredicted branches
+  // beyond r or in a missing brick points into the empty brick (-1). Fewer mispredicted branches
   // than skipping them; scanning an extra block is harmless (callers test exact distances).
   void candidates8(float px, float py, float pz, double r, const int32_t** slots) const {
-    static const int32_t kNone = -1;
     // Per axis: the block, the side of the nearer face (step) and the shrunk squared gap to it.
     int64_t k[3];
     int step[3];
@@ -240,10 +244,9 @@ class BlockGrid {
 #pragma GCC unroll 8
     for (int m = 0; m < 8; ++m) {
       const int ix = (m >> 2) & 1, iy = (m >> 1) & 1, iz = m & 1;
-      const int32_t brick = find_brick_cached(part[0][ix] << 42 | part[1][iy] << 21 | part[2][iz]);
+      const int32_t* row = find_brick_row_cached(part[0][ix] << 42 | part[1][iy] << 21 | part[2][iz]);
       const int local = lc[0][ix] << (2 * kBrickBits) | lc[1][iy] << kBrickBits | lc[2][iz];
-      const bool use = (brick >= 0) & (g2m[m] <= r2);
-      slots[m] = use ? bricks_.row(brick < 0 ? 0 : brick) + local : &kNone;
+      slots[m] = (g2m[m] <= r2 ? row : empty_brick_) + local;  // a missing brick: the empty one
     }
   }
 
@@ -359,19 +362,23 @@ class BlockGrid {
     return k;
   }
 
-  // find_brick behind a small direct-mapped cache of bricks found (one multiply and an L1
-  // read instead of the mix and the probe of a table that outgrows L1). Bricks never move and
-  // are only removed by clear(), which empties the cache; absent bricks are not cached. It is
-  // state changed by a const query: used only from integrate(), which mutates anyway.
-  int32_t find_brick_cached(int64_t key) const {
-    const size_t h = size_t((uint64_t(key) * 0x9e3779b97f4a7c15ULL) >> (64 - kCacheBits));
-    if (cache_keys_[h] == key) return cache_vals_[h];
+  // The slot row of a brick (the empty brick's if it is absent) behind a small direct-mapped
+  // cache of lookups: one multiply and an L1 read instead of the mix and the probe of a table
+  // that outgrows L1, and the row pointer itself, so no page lookup. Bricks never move and
+  // are only removed by clear(), which empties the cache; absences are cached too (the bricks
+  // beyond a floor or a wall are asked for by every query next to it) and a brick's creation
+  // overwrites its entry. It is state changed by a const query: used only from integrate(),
+  // which mutates anyway.
+  const int32_t* find_brick_row_cached(int64_t key) const {
+    const size_t h = cache_slot(key);
+    if (cache_keys_[h] == key) return cache_rows_[h];
     const int32_t b = find_brick(key);
-    if (b >= 0) {
-      cache_keys_[h] = key;
-      cache_vals_[h] = b;
-    }
-    return b;
+    cache_keys_[h] = key;
+    cache_rows_[h] = b >= 0 ? bricks_.row(b) : empty_brick_;
+    return cache_rows_[h];
+  }
+  static size_t cache_slot(int64_t key) {
+    return size_t((uint64_t(key) * 0x9e3779b97f4a7c15ULL) >> (64 - kCacheBits));
   }
 
   int32_t find_brick(int64_t key) const {
@@ -391,6 +398,9 @@ class BlockGrid {
     int32_t* slots = bricks_.push_row();
     std::fill(slots, slots + kBrickBlocks, -1);
     place(key, b);
+    const size_t h = cache_slot(key);  // a cached absence of this brick ends here
+    cache_keys_[h] = key;
+    cache_rows_[h] = slots;
     return b;
   }
 
@@ -419,7 +429,8 @@ class BlockGrid {
   RowStore<Chunk> chunks_;
   static constexpr int kCacheBits = 8;
   mutable int64_t cache_keys_[1 << kCacheBits];
-  mutable int32_t cache_vals_[1 << kCacheBits];
+  mutable const int32_t* cache_rows_[1 << kCacheBits];
+  int32_t empty_brick_[kBrickBlocks];  // every block empty: the row of a missing brick
   std::vector<int64_t> table_keys_;
   std::vector<int32_t> table_vals_;
 };
