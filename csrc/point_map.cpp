@@ -419,6 +419,53 @@ __attribute__((target("avx2"))) bool fuse_row_avx2(float* s, const float* in, fl
   }
 }
 
+// The scan phase of PointMap::nearest_stored for AVX2 machines: per row the minimum (d2, index)
+// key over its 8 head chunks and their chains, 4 keys at a time: a chunk's 3 slots (lane 3,
+// a mix of neighbouring coordinates, forced to the largest key) become 64-bit keys d2 bits
+// << 32 | index in one register and are reduced with a 64-bit compare (keys are < 2^63, so
+// signed order is unsigned order). The same keys and minimum as the portable code.
+__attribute__((target("avx2"))) inline void scan_chunk_avx2(const Chunk& ch, __m128 PX, __m128 PY, __m128 PZ,
+                                                            __m256i lane3, __m256i& best) {
+  const __m128 dx = _mm_sub_ps(_mm_loadu_ps(ch.x), PX);
+  const __m128 dy = _mm_sub_ps(_mm_loadu_ps(ch.y), PY);
+  const __m128 zr = _mm_loadu_ps(ch.y + Chunk::kCapacity - 1);  // y2 z0 z1 z2
+  const __m128 dz = _mm_sub_ps(_mm_shuffle_ps(zr, zr, _MM_SHUFFLE(0, 3, 2, 1)), PZ);
+  const __m128 d2 = _mm_add_ps(_mm_add_ps(_mm_mul_ps(dx, dx), _mm_mul_ps(dy, dy)), _mm_mul_ps(dz, dz));
+  const __m256i hi = _mm256_slli_epi64(_mm256_cvtepu32_epi64(_mm_castps_si128(d2)), 32);
+  const __m256i lo = _mm256_cvtepu32_epi64(_mm_loadu_si128(reinterpret_cast<const __m128i*>(ch.id)));
+  const __m256i key = _mm256_or_si256(_mm256_or_si256(hi, lo), lane3);
+  best = _mm256_blendv_epi8(best, key, _mm256_cmpgt_epi64(best, key));
+}
+
+__attribute__((target("avx2"))) void scan_rows_avx2(const BlockGrid& grid, const Chunk* const (*heads)[8],
+                                                    const float* points, int m, float merge2, int32_t* best_out,
+                                                    float* d2_out) {
+  const __m256i lane3 = _mm256_set_epi64x(0x7fffffffffffffffLL, 0, 0, 0);
+  uint32_t none_bits;
+  std::memcpy(&none_bits, &merge2, sizeof none_bits);
+  const int64_t none = int64_t(uint64_t(none_bits) << 32);
+  for (int b = 0; b < m; ++b) {
+    const float* p = points + b * 3;
+    const __m128 PX = _mm_set1_ps(p[0]), PY = _mm_set1_ps(p[1]), PZ = _mm_set1_ps(p[2]);
+    __m256i best = _mm256_set1_epi64x(none);
+    for (int c = 0; c < 8; ++c) scan_chunk_avx2(*heads[b][c], PX, PY, PZ, lane3, best);
+    for (int c = 0; c < 8; ++c)
+      for (int32_t h = heads[b][c]->next; h >= 0; h = grid.chunk(h).next)
+        scan_chunk_avx2(grid.chunk(h), PX, PY, PZ, lane3, best);
+    const __m128i a = _mm256_castsi256_si128(best), c2 = _mm256_extracti128_si256(best, 1);
+    const __m128i m2 = _mm_blendv_epi8(a, c2, _mm_cmpgt_epi64(a, c2));
+    const __m128i m1 = _mm_unpackhi_epi64(m2, m2);
+    const __m128i mm = _mm_blendv_epi8(m2, m1, _mm_cmpgt_epi64(m2, m1));
+    const uint64_t key = uint64_t(_mm_cvtsi128_si64(mm));
+    const bool found = key != uint64_t(none);
+    const uint32_t bits = uint32_t(key >> 32);
+    float best_d2;
+    std::memcpy(&best_d2, &bits, sizeof best_d2);
+    best_out[b] = found ? int32_t(uint32_t(key)) : -1;
+    d2_out[b] = found ? best_d2 : merge2;
+  }
+}
+
 __attribute__((target("avx2"))) void kl_rows_avx2(const RowStore<float>& probs, const RowStore<int16_t>& qlogp,
                                                   const RowStore<int32_t>& links, const int32_t* idx, size_t n,
                                                   int M, RowStore<float>& out) {
@@ -645,6 +692,12 @@ void PointMap::nearest_stored(const float* points, int64_t n, int32_t* best_out,
         heads[b][c] = &grid_.chunk(h < 0 ? BlockGrid::kNoChunk : h);
         __builtin_prefetch(heads[b][c]);
       }
+#ifdef NF_HAVE_AVX2_KL
+    if (use_avx2()) {
+      scan_rows_avx2(grid_, heads, points + base * 3, m, merge2_, best_out + base, d2_out + base);
+      continue;
+    }
+#endif
     for (int b = 0; b < m; ++b) {
       const float* p = points + (base + b) * 3;
       const float px = p[0], py = p[1], pz = p[2];
