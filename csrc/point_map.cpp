@@ -290,6 +290,19 @@ __attribute__((target("avx2"))) void kl_rows_avx2_t(const RowStore<float>& probs
   const __m256i tmask = _mm256_load_si256(reinterpret_cast<const __m256i*>(mask_bits));
   const __m256 neg_inf = _mm256_set1_ps(-std::numeric_limits<float>::infinity());
   constexpr size_t kFar = 8, kNear = 4;
+  // The neighbours' row addresses are computed once, kNear points ahead, when they are
+  // requested, and kept in a ring (a missing link: the point's own row, masked out below).
+  constexpr size_t kRing = 8;
+  static_assert(kRing > kNear && (kRing & (kRing - 1)) == 0, "ring of a power of two");
+  const int16_t* ring[kRing][PointMap::kOctants];
+  auto rows_of = [&](size_t t) {
+    const int32_t a = idx[t];
+    const int32_t* la = links.row(a);
+    const int16_t* own = qlogp.row(a);
+    const int16_t** r = ring[t & (kRing - 1)];
+    for (int o = 0; o < PointMap::kOctants; ++o) r[o] = la[o] >= 0 ? qlogp.row(la[o]) : own;
+  };
+  for (size_t t = 0; t < std::min(n, kNear); ++t) rows_of(t);
   for (size_t s = 0; s < n; ++s) {
     if (s + kFar < n) {
       const int32_t a = idx[s + kFar];
@@ -299,12 +312,12 @@ __attribute__((target("avx2"))) void kl_rows_avx2_t(const RowStore<float>& probs
       __builtin_prefetch(qlogp.row(a) + W - 2);
     }
     if (s + kNear < n) {
-      const int32_t* la = links.row(idx[s + kNear]);
-      for (int o = 0; o < PointMap::kOctants; ++o)
-        if (la[o] >= 0) {
-          __builtin_prefetch(qlogp.row(la[o]));
-          if (W > 32) __builtin_prefetch(qlogp.row(la[o]) + M - 1);
-        }
+      rows_of(s + kNear);
+      const int16_t* const* r = ring[(s + kNear) & (kRing - 1)];
+      for (int o = 0; o < PointMap::kOctants; ++o) {
+        __builtin_prefetch(r[o]);
+        if (W > 32) __builtin_prefetch(r[o] + M - 1);
+      }
     }
     const int32_t i = idx[s];
     const float* p = probs.row(i);
@@ -312,8 +325,7 @@ __attribute__((target("avx2"))) void kl_rows_avx2_t(const RowStore<float>& probs
     const int32_t* L = links.row(i);
     const __m256i Lv = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(L));
     const __m256 valid = _mm256_castsi256_ps(_mm256_cmpgt_epi32(Lv, _mm256_set1_epi32(-1)));
-    const int16_t* q[PointMap::kOctants];
-    for (int o = 0; o < PointMap::kOctants; ++o) q[o] = L[o] >= 0 ? qlogp.row(L[o]) : lp;  // missing: masked out
+    const int16_t* const* q = ring[s & (kRing - 1)];
     __m256 acc[PointMap::kOctants];
     if (NCH > 0) {
 #pragma GCC unroll 4
