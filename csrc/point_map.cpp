@@ -1078,9 +1078,15 @@ void PointMap::refresh_consistency() {
     const uint8_t* F = &flags_[base];
     const int64_t rows = std::min<int64_t>(RowStore<int32_t>::kRows, P - base);
     for (int64_t r = 0; r < rows; ++r) {
+      // The links in pairs (4 loads instead of 8: the loop is bound by loads), each split by
+      // sign-extending moves and shifts.
       const int32_t* l = L + r * kOctants;
-      const unsigned stale = F[r] | C[l[0]] | C[l[1]] | C[l[2]] | C[l[3]] | C[l[4]] | C[l[5]] |
-                             C[l[6]] | C[l[7]];
+      uint64_t pr[kOctants / 2];
+      for (int q = 0; q < kOctants / 2; ++q) std::memcpy(&pr[q], l + 2 * q, sizeof(uint64_t));
+      auto lo = [](uint64_t v) { return int64_t(int32_t(uint32_t(v))); };
+      auto hi = [](uint64_t v) { return int64_t(v) >> 32; };
+      const unsigned stale = F[r] | C[lo(pr[0])] | C[hi(pr[0])] | C[lo(pr[1])] | C[hi(pr[1])] | C[lo(pr[2])] |
+                             C[hi(pr[2])] | C[lo(pr[3])] | C[hi(pr[3])];
       // Branch-free append (about one point in seven is stale: a branch would mispredict).
       out[count] = int32_t(base + r);
       count += stale != 0;
