@@ -21,6 +21,10 @@
 
 #include "paged.hpp"
 
+#if defined(__x86_64__) && defined(__GNUC__)
+#include <immintrin.h>  // the AVX2 variant of candidates8, chosen at run time
+#endif
+
 namespace navfusion {
 
 // Unused slots hold +inf coordinates, so a query may scan all slots without branching on
@@ -249,6 +253,51 @@ class BlockGrid {
       slots[m] = (g2m[m] <= r2 ? row : empty_brick_) + local;  // a missing brick: the empty one
     }
   }
+
+#if defined(__x86_64__) && defined(__GNUC__)
+  // candidates8() of rows points[0..m) (slots: 8 per row, each requested) for AVX2 machines:
+  // the three axes in the lanes of one register (floor, gaps and steps at once), the same
+  // double operations and values as candidates8(), so the same slots.
+  __attribute__((target("avx2"))) void candidates8_rows_avx2(const float* points, int m, double r,
+                                                             const int32_t* (*slots)[8]) const {
+    const __m256d B = _mm256_set1_pd(block_size_), inv = _mm256_set1_pd(inv_block_);
+    const __m256d eps = _mm256_set1_pd(kEps), zero = _mm256_setzero_pd();
+    const __m256d one = _mm256_set1_pd(1.0), minus_one = _mm256_set1_pd(-1.0);
+    const __m128i off = _mm_set1_epi32(1 << 20), mask = _mm_set1_epi32((1 << 21) - 1), lmask = _mm_set1_epi32(kBrickSide - 1);
+    const double r2 = (r + kEps) * (r + kEps);
+    for (int b = 0; b < m; ++b) {
+      const float* p = points + 3 * b;
+      const __m256d P = _mm256_set_pd(0.0, double(p[2]), double(p[1]), double(p[0]));
+      // block_of: floor(p * inv) (exact for these magnitudes, as the truncation and fix-up)
+      const __m256d K = _mm256_floor_pd(_mm256_mul_pd(P, inv));
+      const __m256d lo = _mm256_sub_pd(P, _mm256_mul_pd(K, B)), hi = _mm256_sub_pd(B, lo);
+      const __m256d down = _mm256_cmp_pd(lo, hi, _CMP_LT_OQ);
+      // std::max(std::min(lo, hi) - kEps, 0.0): min_pd(hi, lo) = hi < lo ? hi : lo; a -0.0
+      // where std::max would keep it squares to the same 0.
+      const __m256d g = _mm256_max_pd(_mm256_sub_pd(_mm256_min_pd(hi, lo), eps), zero);
+      alignas(32) double g2a[4];
+      _mm256_store_pd(g2a, _mm256_mul_pd(g, g));
+      const __m128i k0 = _mm256_cvtpd_epi32(K);
+      const __m128i k1 = _mm_add_epi32(k0, _mm256_cvtpd_epi32(_mm256_blendv_pd(one, minus_one, down)));
+      alignas(16) int32_t part[2][4], lc[2][4];
+      _mm_store_si128(reinterpret_cast<__m128i*>(part[0]), _mm_and_si128(_mm_add_epi32(_mm_srai_epi32(k0, kBrickBits), off), mask));
+      _mm_store_si128(reinterpret_cast<__m128i*>(part[1]), _mm_and_si128(_mm_add_epi32(_mm_srai_epi32(k1, kBrickBits), off), mask));
+      _mm_store_si128(reinterpret_cast<__m128i*>(lc[0]), _mm_and_si128(k0, lmask));
+      _mm_store_si128(reinterpret_cast<__m128i*>(lc[1]), _mm_and_si128(k1, lmask));
+      const double gx = g2a[0], gy = g2a[1], gz = g2a[2];
+      const double g2m[8] = {0.0, gz, gy, gy + gz, gx, gx + gz, gx + gy, gx + gy + gz};
+#pragma GCC unroll 8
+      for (int c = 0; c < 8; ++c) {
+        const int ix = (c >> 2) & 1, iy = (c >> 1) & 1, iz = c & 1;
+        const int32_t* row = find_brick_row_cached(int64_t(part[ix][0]) << 42 | int64_t(part[iy][1]) << 21 |
+                                                   int64_t(part[iz][2]));
+        const int local = lc[ix][0] << (2 * kBrickBits) | lc[iy][1] << kBrickBits | lc[iz][2];
+        slots[b][c] = (g2m[c] <= r2 ? row : empty_brick_) + local;
+        __builtin_prefetch(slots[b][c]);
+      }
+    }
+  }
+#endif
 
   const Chunk& chunk(int32_t c) const { return chunks_.item(c); }
   void prefetch_chunk(int32_t c) const { __builtin_prefetch(&chunks_.item(c)); }

@@ -693,6 +693,11 @@ void PointMap::nearest_stored(const float* points, int64_t n, int32_t* best_out,
   const Chunk* heads[kBatch][8];
   for (int64_t base = 0; base < n; base += kBatch) {
     const int m = int(std::min<int64_t>(kBatch, n - base));
+#ifdef NF_HAVE_AVX2_KL
+    if (use_avx2()) {
+      grid_.candidates8_rows_avx2(points + base * 3, m, r, slots);
+    } else
+#endif
     for (int b = 0; b < m; ++b) {
       const float* p = points + (base + b) * 3;
       grid_.candidates8(p[0], p[1], p[2], r, slots[b]);
