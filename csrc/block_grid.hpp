@@ -102,6 +102,10 @@ class BlockGrid {
     const double p[3] = {px, py, pz};
     int64_t lo[3], hi[3];
     double g2[3][kMaxSpan];
+#if defined(__x86_64__) && defined(__GNUC__)
+    static const bool avx2 = __builtin_cpu_supports("avx2");
+    if (!(avx2 && radius_setup_avx2(px, py, pz, re, lo, hi, g2)))
+#endif
     for (int a = 0; a < 3; ++a) {
       lo[a] = block_of(p[a] - re);
       hi[a] = block_of(p[a] + re);
@@ -296,6 +300,43 @@ class BlockGrid {
         __builtin_prefetch(slots[b][c]);
       }
     }
+  }
+#endif
+
+#if defined(__x86_64__) && defined(__GNUC__)
+  // The per-axis set-up of for_each_chunk_in_radius for AVX2 machines, when the ball spans at
+  // most 4 blocks per axis: lo, hi = block_of(p -/+ re) and g2[a][t] = axis_gap(p[a], lo[a] +
+  // t)^2 for t <= hi - lo, the three axes in the lanes of one register (the same double
+  // operations, so the same values). Returns false (nothing written that matters) otherwise.
+  template <int kMaxSpan>
+  __attribute__((target("avx2"))) bool radius_setup_avx2(float px, float py, float pz, double re, int64_t* lo,
+                                                         int64_t* hi, double (*g2)[kMaxSpan]) const {
+    const __m256d P = _mm256_set_pd(0.0, double(pz), double(py), double(px));
+    const __m256d R = _mm256_set1_pd(re), inv = _mm256_set1_pd(inv_block_), B = _mm256_set1_pd(block_size_);
+    const __m256d L = _mm256_floor_pd(_mm256_mul_pd(_mm256_sub_pd(P, R), inv));
+    const __m256d H = _mm256_floor_pd(_mm256_mul_pd(_mm256_add_pd(P, R), inv));
+    alignas(32) double span[4];
+    _mm256_store_pd(span, _mm256_sub_pd(H, L));
+    if (span[0] > 3.0 || span[1] > 3.0 || span[2] > 3.0) return false;
+    alignas(16) int32_t li[4], hii[4];
+    _mm_store_si128(reinterpret_cast<__m128i*>(li), _mm256_cvtpd_epi32(L));
+    _mm_store_si128(reinterpret_cast<__m128i*>(hii), _mm256_cvtpd_epi32(H));
+    const __m256d zero = _mm256_setzero_pd(), eps = _mm256_set1_pd(kEps);
+    for (int t = 0; t < 4; ++t) {
+      // axis_gap: max(lo - v, v - hi, 0), shrunk by kEps, clamped at 0 (a -0.0 squares to 0)
+      const __m256d blo = _mm256_mul_pd(_mm256_add_pd(L, _mm256_set1_pd(double(t))), B);
+      const __m256d bhi = _mm256_add_pd(blo, B);
+      const __m256d g0 = _mm256_max_pd(_mm256_max_pd(_mm256_sub_pd(blo, P), _mm256_sub_pd(P, bhi)), zero);
+      const __m256d g = _mm256_max_pd(_mm256_sub_pd(g0, eps), zero);
+      alignas(32) double gg[4];
+      _mm256_store_pd(gg, _mm256_mul_pd(g, g));
+      for (int a = 0; a < 3; ++a) g2[a][t] = gg[a];
+    }
+    for (int a = 0; a < 3; ++a) {
+      lo[a] = li[a];
+      hi[a] = hii[a];
+    }
+    return true;
   }
 #endif
 
