@@ -785,9 +785,10 @@ int64_t PointMap::resolve_within_call(const float* points, int64_t n, int32_t* t
       // 2 cells per axis would be unpredictable); the bucket hashes are built from per-axis
       // products.
       const int64_t x0 = cell(px - re), y0 = cell(py - re), z0 = cell(pz - re);
-      const uint64_t hx[2] = {uint64_t(x0) * 0x9e3779b97f4a7c15ULL, uint64_t(x0 + 1) * 0x9e3779b97f4a7c15ULL};
-      const uint64_t hy[2] = {uint64_t(y0) * 0xc2b2ae3d27d4eb4fULL, uint64_t(y0 + 1) * 0xc2b2ae3d27d4eb4fULL};
-      const uint64_t hz[2] = {uint64_t(z0) * 0x165667b19e3779f9ULL, uint64_t(z0 + 1) * 0x165667b19e3779f9ULL};
+      // (c + 1) * K = c * K + K (mod 2^64): one multiply per axis.
+      constexpr uint64_t KX = 0x9e3779b97f4a7c15ULL, KY = 0xc2b2ae3d27d4eb4fULL, KZ = 0x165667b19e3779f9ULL;
+      const uint64_t ax = uint64_t(x0) * KX, ay = uint64_t(y0) * KY, az = uint64_t(z0) * KZ;
+      const uint64_t hx[2] = {ax, ax + KX}, hy[2] = {ay, ay + KY}, hz[2] = {az, az + KZ};
       int32_t heads[8];
 #pragma GCC unroll 8
       for (int m = 0; m < 8; ++m) {
