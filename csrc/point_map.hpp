@@ -15,7 +15,9 @@
 //   KL(p||q) = sum_k p_k (log(p_k + 1e-6) - log(q_k + 1e-6)); 0 without links. It is refreshed
 //   lazily: integrate() only marks what changed, refresh_consistency() recomputes the logs of the
 //   changed points and the KL of every point whose own probabilities, links or linked points'
-//   probabilities changed.
+//   probabilities changed. The KL reads the logs quantised to steps of 1/2048 (int16) and
+//   the exact float self term sum_k p_k log(p_k + 1e-6): |error| <= 2.4e-4 (probabilities,
+//   positions and links stay exact float32).
 //
 // integrate() runs in phases that give exactly the row-order result (point_map.cpp):
 // (1) every row's nearest stored point against the map as it was before the call (rows are
@@ -25,8 +27,9 @@
 // is the minimum of (d2, index) over its candidates, so the order of the updates is free.
 // Phases (1)-(2) change nothing, so bad input and capacity are refused before any change.
 //
-// Memory per point: xyz (12 B) + probs and log-probs (8 M B) + links (32 B) + consistency (4 B)
-// + flags (1 B) + its share of the grid (~20-50 B) + the refresh's scratch (~5 B).
+// Memory per point: xyz (12 B) + probs (4 M B) + quantised log-probs and self term (64 B for
+// M <= 30, one cache line) + links (32 B) + consistency (4 B) + flags (1 B) + its share of the
+// grid (~20-50 B) + the refresh's scratch (~5 B): 253 B at M = 21 on the benchmark stream.
 #pragma once
 
 #include <cstdint>

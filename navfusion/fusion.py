@@ -119,7 +119,8 @@ class PointMap:
     @property
     def consistency(self) -> np.ndarray:
         """(P,) float32 max over linked j of KL(p_i || p_j); 0 for points without links.
-        Recomputed on read for the points whose inputs changed since the last read."""
+        Recomputed on read for the points whose inputs changed since the last read, from
+        log-probabilities stored in steps of 1/2048 (int16): within 2.4e-4 of the exact value."""
         return self._core.consistency()
 
     @property
@@ -227,7 +228,9 @@ class PointMap:
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> "PointMap":
-        """Reads a map written by `save`; links and consistency are rebuilt exactly.
+        """Reads a map written by `save` (float32 positions and probabilities, verbatim);
+        links are rebuilt exactly and consistency is recomputed from them, the same values as
+        the saved map's (both read the same quantised log-probabilities).
         Raises ValueError naming the problem for a corrupt, truncated or foreign file."""
         try:
             with np.load(path, allow_pickle=False) as f:
