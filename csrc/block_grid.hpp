@@ -16,6 +16,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <cstdlib>
 #include <limits>
 #include <vector>
 
@@ -26,6 +27,18 @@
 #endif
 
 namespace navfusion {
+
+// Whether the AVX2 variants of the kernels run (chosen once, at run time): the CPU has AVX2 and
+// the environment variable NAVFUSION_NO_AVX2 is not set (the tests run the baseline SSE2 code
+// through it; -DNF_FORCE_BASELINE does the same at build time).
+inline bool nf_avx2_enabled() {
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(NF_FORCE_BASELINE)
+  static const bool on = __builtin_cpu_supports("avx2") && std::getenv("NAVFUSION_NO_AVX2") == nullptr;
+  return on;
+#else
+  return false;
+#endif
+}
 
 // Unused slots hold +inf coordinates, so a query may scan all slots without branching on
 // `count` (the distance to an unused slot is +inf).
@@ -103,8 +116,7 @@ class BlockGrid {
     int64_t lo[3], hi[3];
     double g2[3][kMaxSpan];
 #if defined(__x86_64__) && defined(__GNUC__)
-    static const bool avx2 = __builtin_cpu_supports("avx2");
-    if (!(avx2 && radius_setup_avx2(px, py, pz, re, lo, hi, g2)))
+    if (!(nf_avx2_enabled() && radius_setup_avx2(px, py, pz, re, lo, hi, g2)))
 #endif
     for (int a = 0; a < 3; ++a) {
       lo[a] = block_of(p[a] - re);

@@ -513,15 +513,8 @@ bool fuse_row(float* s, const float* in, float inv, int M) {
   return diff != 0;
 }
 
-// Whether the AVX2 kernels are used (chosen once, at run time).
-bool use_avx2() {
-#if defined(NF_HAVE_AVX2_KL) && !defined(NF_FORCE_BASELINE)
-  static const bool avx2 = __builtin_cpu_supports("avx2");
-  return avx2;
-#else
-  return false;  // NF_FORCE_BASELINE: test builds run the baseline kernels on any machine
-#endif
-}
+// Whether the AVX2 kernels are used (block_grid.hpp: the CPU, NAVFUSION_NO_AVX2, NF_FORCE_BASELINE).
+inline bool use_avx2() { return nf_avx2_enabled(); }
 
 inline float square32(double r) {
   const float f = static_cast<float>(r);

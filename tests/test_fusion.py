@@ -409,3 +409,55 @@ def test_one_large_call_equals_reference(kind):
     s = m.integrate(pts, probs)
     assert (s.inserted, s.fused) == ref.integrate(pts, probs)
     assert_matches(m, ref)
+
+
+_BASELINE_SCRIPT = r"""
+import sys
+import numpy as np
+sys.path.insert(0, sys.argv[2])
+from navfusion import PointMap
+from test_fusion import random_probs, stream
+out = {}
+for case, (m_cls, block, kinds) in enumerate([(21, 0.10, ("surface", "boundaries", "negative")),
+                                              (5, 0.15, ("clusters", "duplicates")),
+                                              (40, 0.05, ("surface",))]):
+    m = PointMap(m_cls, block_size=block)
+    rng = np.random.default_rng(case)
+    for k, kind in enumerate(kinds):
+        pts = stream(kind, 30 + k, 1500)
+        for chunk in np.array_split(np.arange(len(pts)), 6):
+            m.integrate(pts[chunk], random_probs(rng, len(chunk), m_cls))
+            if k % 2 == 0:
+                m.consistency
+    for name in ("positions", "probs", "links", "consistency"):
+        out[f"{case}_{name}"] = getattr(m, name)
+np.savez(sys.argv[1], **out)
+"""
+
+
+def test_avx2_and_baseline_kernels_build_the_same_map(tmp_path):
+    # The AVX2 kernels (chosen at run time where the CPU has them) and the baseline SSE2 ones
+    # (what a machine without AVX2 runs; NAVFUSION_NO_AVX2 selects them here) give the same
+    # positions, links and probabilities bit for bit, and consistency up to float summation
+    # order. M = 21, 5 and 40 cover the kernels' tail, single-chunk and any-M paths.
+    import os
+    import subprocess
+    import sys
+    here = os.path.dirname(os.path.abspath(__file__))
+    script = tmp_path / "run.py"
+    script.write_text(_BASELINE_SCRIPT)
+    results = {}
+    for label, extra in (("default", {}), ("baseline", {"NAVFUSION_NO_AVX2": "1"})):
+        env = {k: v for k, v in os.environ.items() if k != "NAVFUSION_NO_AVX2"}
+        env.update(extra)
+        path = tmp_path / f"{label}.npz"
+        subprocess.run([sys.executable, str(script), str(path), here], check=True, env=env, cwd=here)
+        with np.load(path) as f:
+            results[label] = {k: f[k] for k in f.files}
+    a, b = results["default"], results["baseline"]
+    assert a.keys() == b.keys()
+    for key in a:
+        if key.endswith("consistency"):
+            np.testing.assert_allclose(a[key], b[key], atol=1e-5)
+        else:
+            np.testing.assert_array_equal(a[key], b[key])
