@@ -16,12 +16,29 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <cstdlib>
 #include <limits>
 #include <vector>
 
 #include "paged.hpp"
 
+#if defined(__x86_64__) && defined(__GNUC__)
+#include <immintrin.h>  // the AVX2 variant of candidates8, chosen at run time
+#endif
+
 namespace navfusion {
+
+// Whether the AVX2 variants of the kernels run (chosen once, at run time): the CPU has AVX2 and
+// the environment variable NAVFUSION_NO_AVX2 is not set (the tests run the baseline SSE2 code
+// through it; -DNF_FORCE_BASELINE does the same at build time).
+inline bool nf_avx2_enabled() {
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(NF_FORCE_BASELINE)
+  static const bool on = __builtin_cpu_supports("avx2") && std::getenv("NAVFUSION_NO_AVX2") == nullptr;
+  return on;
+#else
+  return false;
+#endif
+}
 
 // Unused slots hold +inf coordinates, so a query may scan all slots without branching on
 // `count` (the distance to an unused slot is +inf).
@@ -49,8 +66,13 @@ class BlockGrid {
     table_keys_.assign(kInitialTable, kEmptyKey);
     table_vals_.assign(kInitialTable, -1);
     std::fill(cache_keys_, cache_keys_ + (1 << kCacheBits), kEmptyKey);
+    std::fill(empty_brick_, empty_brick_ + kBrickBlocks, -1);
     add_empty_chunk();
   }
+
+  // The lookup cache points into this object (empty_brick_): not copied or moved.
+  BlockGrid(const BlockGrid&) = delete;
+  BlockGrid& operator=(const BlockGrid&) = delete;
 
   double block_size() const { return block_size_; }
 
@@ -93,6 +115,9 @@ class BlockGrid {
     const double p[3] = {px, py, pz};
     int64_t lo[3], hi[3];
     double g2[3][kMaxSpan];
+#if defined(__x86_64__) && defined(__GNUC__)
+    if (!(nf_avx2_enabled() && radius_setup_avx2(px, py, pz, re, lo, hi, g2)))
+#endif
     for (int a = 0; a < 3; ++a) {
       lo[a] = block_of(p[a] - re);
       hi[a] = block_of(p[a] + re);
@@ -120,12 +145,12 @@ class BlockGrid {
           const int32_t brick = find_brick(pack(kx, ky, kz));
           if (brick < 0) continue;
           const int32_t* slots = bricks_.row(brick);
+          // No pruning branches in x and y (they would be unpredictable): the test of each
+          // block below implies them, as every term is >= 0.
           for (int64_t bx = x0; bx <= x1; ++bx) {
             const double gx2 = g2[0][bx - lo[0]];
-            if (gx2 > r2) continue;
             for (int64_t by = y0; by <= y1; ++by) {
               const double gxy2 = gx2 + g2[1][by - lo[1]];
-              if (gxy2 > r2) continue;
               const int32_t* col = slots + local_index(bx, by, 0);
               for (int64_t bz = z0; bz <= z1; ++bz) {
                 const int32_t h = col[int(bz) & m];
@@ -204,10 +229,9 @@ class BlockGrid {
 
   // The block slots that may hold a point within r of p (r must be small_radius): always 8
   // slot pointers (the own block, then the 7 neighbours on the near side), where a neighbour
-  // beyond r or in a missing brick points to a slot holding -1. Fewer mispredicted branches
+  // beyond r or in a missing brick points into the empty brick (-1). Fewer mispredicted branches
   // than skipping them; scanning an extra block is harmless (callers test exact distances).
   void candidates8(float px, float py, float pz, double r, const int32_t** slots) const {
-    static const int32_t kNone = -1;
     // Per axis: the block, the side of the nearer face (step) and the shrunk squared gap to it.
     int64_t k[3];
     int step[3];
@@ -216,10 +240,11 @@ class BlockGrid {
     for (int a = 0; a < 3; ++a) {
       k[a] = block_of(p[a]);
       const double lo = p[a] - double(k[a]) * block_size_, hi = block_size_ - lo;
-      const bool down = lo < hi;
-      step[a] = down ? -1 : 1;
-      const double g = (down ? lo : hi) - kEps;
-      g2a[a] = g > 0.0 ? g * g : 0.0;
+      // Without branches (which side is nearer is a coin toss per row): minsd / maxsd and a
+      // flag, the same values as the selects they replace.
+      step[a] = 1 - 2 * int(lo < hi);
+      const double g = std::max(std::min(lo, hi) - kEps, 0.0);
+      g2a[a] = g * g;
     }
     const double r2 = (r + kEps) * (r + kEps);
     const double gx = g2a[0], gy = g2a[1], gz = g2a[2];
@@ -239,12 +264,93 @@ class BlockGrid {
 #pragma GCC unroll 8
     for (int m = 0; m < 8; ++m) {
       const int ix = (m >> 2) & 1, iy = (m >> 1) & 1, iz = m & 1;
-      const int32_t brick = find_brick_cached(part[0][ix] << 42 | part[1][iy] << 21 | part[2][iz]);
+      const int32_t* row = find_brick_row_cached(part[0][ix] << 42 | part[1][iy] << 21 | part[2][iz]);
       const int local = lc[0][ix] << (2 * kBrickBits) | lc[1][iy] << kBrickBits | lc[2][iz];
-      const bool use = (brick >= 0) & (g2m[m] <= r2);
-      slots[m] = use ? bricks_.row(brick < 0 ? 0 : brick) + local : &kNone;
+      slots[m] = (g2m[m] <= r2 ? row : empty_brick_) + local;  // a missing brick: the empty one
     }
   }
+
+#if defined(__x86_64__) && defined(__GNUC__)
+  // candidates8() of rows points[0..m) (slots: 8 per row, each requested) for AVX2 machines:
+  // the three axes in the lanes of one register (floor, gaps and steps at once), the same
+  // double operations and values as candidates8(), so the same slots.
+  __attribute__((target("avx2"))) void candidates8_rows_avx2(const float* points, int m, double r,
+                                                             const int32_t* (*slots)[8]) const {
+    const __m256d B = _mm256_set1_pd(block_size_), inv = _mm256_set1_pd(inv_block_);
+    const __m256d eps = _mm256_set1_pd(kEps), zero = _mm256_setzero_pd();
+    const __m256d one = _mm256_set1_pd(1.0), minus_one = _mm256_set1_pd(-1.0);
+    const __m128i off = _mm_set1_epi32(1 << 20), mask = _mm_set1_epi32((1 << 21) - 1), lmask = _mm_set1_epi32(kBrickSide - 1);
+    const double r2 = (r + kEps) * (r + kEps);
+    for (int b = 0; b < m; ++b) {
+      const float* p = points + 3 * b;
+      const __m256d P = _mm256_set_pd(0.0, double(p[2]), double(p[1]), double(p[0]));
+      // block_of: floor(p * inv) (exact for these magnitudes, as the truncation and fix-up)
+      const __m256d K = _mm256_floor_pd(_mm256_mul_pd(P, inv));
+      const __m256d lo = _mm256_sub_pd(P, _mm256_mul_pd(K, B)), hi = _mm256_sub_pd(B, lo);
+      const __m256d down = _mm256_cmp_pd(lo, hi, _CMP_LT_OQ);
+      // std::max(std::min(lo, hi) - kEps, 0.0): min_pd(hi, lo) = hi < lo ? hi : lo; a -0.0
+      // where std::max would keep it squares to the same 0.
+      const __m256d g = _mm256_max_pd(_mm256_sub_pd(_mm256_min_pd(hi, lo), eps), zero);
+      alignas(32) double g2a[4];
+      _mm256_store_pd(g2a, _mm256_mul_pd(g, g));
+      const __m128i k0 = _mm256_cvtpd_epi32(K);
+      const __m128i k1 = _mm_add_epi32(k0, _mm256_cvtpd_epi32(_mm256_blendv_pd(one, minus_one, down)));
+      alignas(16) int32_t part[2][4], lc[2][4];
+      _mm_store_si128(reinterpret_cast<__m128i*>(part[0]), _mm_and_si128(_mm_add_epi32(_mm_srai_epi32(k0, kBrickBits), off), mask));
+      _mm_store_si128(reinterpret_cast<__m128i*>(part[1]), _mm_and_si128(_mm_add_epi32(_mm_srai_epi32(k1, kBrickBits), off), mask));
+      _mm_store_si128(reinterpret_cast<__m128i*>(lc[0]), _mm_and_si128(k0, lmask));
+      _mm_store_si128(reinterpret_cast<__m128i*>(lc[1]), _mm_and_si128(k1, lmask));
+      const double gx = g2a[0], gy = g2a[1], gz = g2a[2];
+      const double g2m[8] = {0.0, gz, gy, gy + gz, gx, gx + gz, gx + gy, gx + gy + gz};
+#pragma GCC unroll 8
+      for (int c = 0; c < 8; ++c) {
+        const int ix = (c >> 2) & 1, iy = (c >> 1) & 1, iz = c & 1;
+        const int32_t* row = find_brick_row_cached(int64_t(part[ix][0]) << 42 | int64_t(part[iy][1]) << 21 |
+                                                   int64_t(part[iz][2]));
+        const int local = lc[ix][0] << (2 * kBrickBits) | lc[iy][1] << kBrickBits | lc[iz][2];
+        slots[b][c] = (g2m[c] <= r2 ? row : empty_brick_) + local;
+        __builtin_prefetch(slots[b][c]);
+      }
+    }
+  }
+#endif
+
+#if defined(__x86_64__) && defined(__GNUC__)
+  // The per-axis set-up of for_each_chunk_in_radius for AVX2 machines, when the ball spans at
+  // most 4 blocks per axis: lo, hi = block_of(p -/+ re) and g2[a][t] = axis_gap(p[a], lo[a] +
+  // t)^2 for t <= hi - lo, the three axes in the lanes of one register (the same double
+  // operations, so the same values). Returns false (nothing written that matters) otherwise.
+  template <int kMaxSpan>
+  __attribute__((target("avx2"))) bool radius_setup_avx2(float px, float py, float pz, double re, int64_t* lo,
+                                                         int64_t* hi, double (*g2)[kMaxSpan]) const {
+    const __m256d P = _mm256_set_pd(0.0, double(pz), double(py), double(px));
+    const __m256d R = _mm256_set1_pd(re), inv = _mm256_set1_pd(inv_block_), B = _mm256_set1_pd(block_size_);
+    const __m256d L = _mm256_floor_pd(_mm256_mul_pd(_mm256_sub_pd(P, R), inv));
+    const __m256d H = _mm256_floor_pd(_mm256_mul_pd(_mm256_add_pd(P, R), inv));
+    alignas(32) double span[4];
+    _mm256_store_pd(span, _mm256_sub_pd(H, L));
+    if (span[0] > 3.0 || span[1] > 3.0 || span[2] > 3.0) return false;
+    alignas(16) int32_t li[4], hii[4];
+    _mm_store_si128(reinterpret_cast<__m128i*>(li), _mm256_cvtpd_epi32(L));
+    _mm_store_si128(reinterpret_cast<__m128i*>(hii), _mm256_cvtpd_epi32(H));
+    const __m256d zero = _mm256_setzero_pd(), eps = _mm256_set1_pd(kEps);
+    for (int t = 0; t < 4; ++t) {
+      // axis_gap: max(lo - v, v - hi, 0), shrunk by kEps, clamped at 0 (a -0.0 squares to 0)
+      const __m256d blo = _mm256_mul_pd(_mm256_add_pd(L, _mm256_set1_pd(double(t))), B);
+      const __m256d bhi = _mm256_add_pd(blo, B);
+      const __m256d g0 = _mm256_max_pd(_mm256_max_pd(_mm256_sub_pd(blo, P), _mm256_sub_pd(P, bhi)), zero);
+      const __m256d g = _mm256_max_pd(_mm256_sub_pd(g0, eps), zero);
+      alignas(32) double gg[4];
+      _mm256_store_pd(gg, _mm256_mul_pd(g, g));
+      for (int a = 0; a < 3; ++a) g2[a][t] = gg[a];
+    }
+    for (int a = 0; a < 3; ++a) {
+      lo[a] = li[a];
+      hi[a] = hii[a];
+    }
+    return true;
+  }
+#endif
 
   const Chunk& chunk(int32_t c) const { return chunks_.item(c); }
   void prefetch_chunk(int32_t c) const { __builtin_prefetch(&chunks_.item(c)); }
@@ -332,8 +438,11 @@ class BlockGrid {
   // kEps so that rounding never prunes a block holding a point within range.
   double axis_gap(double v, int64_t k) const {
     const double lo = k * block_size_, hi = lo + block_size_;
-    const double g = v < lo ? lo - v : (v > hi ? v - hi : 0.0);
-    return g > kEps ? g - kEps : 0.0;
+    // max(lo - v, v - hi, 0) shrunk by kEps and clamped at 0: the same values as the selects
+    // v < lo ? lo - v : v > hi ? v - hi : 0 and g > kEps ? g - kEps : 0, without branches
+    // (where p lies among the blocks of a query is unpredictable).
+    const double g = std::max(std::max(lo - v, v - hi), 0.0);
+    return std::max(g - kEps, 0.0);
   }
 
   static int local_index(int64_t bx, int64_t by, int64_t bz) {
@@ -355,19 +464,23 @@ class BlockGrid {
     return k;
   }
 
-  // find_brick behind a small direct-mapped cache of bricks found (one multiply and an L1
-  // read instead of the mix and the probe of a table that outgrows L1). Bricks never move and
-  // are only removed by clear(), which empties the cache; absent bricks are not cached. It is
-  // state changed by a const query: used only from integrate(), which mutates anyway.
-  int32_t find_brick_cached(int64_t key) const {
-    const size_t h = size_t((uint64_t(key) * 0x9e3779b97f4a7c15ULL) >> (64 - kCacheBits));
-    if (cache_keys_[h] == key) return cache_vals_[h];
+  // The slot row of a brick (the empty brick's if it is absent) behind a small direct-mapped
+  // cache of lookups: one multiply and an L1 read instead of the mix and the probe of a table
+  // that outgrows L1, and the row pointer itself, so no page lookup. Bricks never move and
+  // are only removed by clear(), which empties the cache; absences are cached too (the bricks
+  // beyond a floor or a wall are asked for by every query next to it) and a brick's creation
+  // overwrites its entry. It is state changed by a const query: used only from integrate(),
+  // which mutates anyway.
+  const int32_t* find_brick_row_cached(int64_t key) const {
+    const size_t h = cache_slot(key);
+    if (cache_keys_[h] == key) return cache_rows_[h];
     const int32_t b = find_brick(key);
-    if (b >= 0) {
-      cache_keys_[h] = key;
-      cache_vals_[h] = b;
-    }
-    return b;
+    cache_keys_[h] = key;
+    cache_rows_[h] = b >= 0 ? bricks_.row(b) : empty_brick_;
+    return cache_rows_[h];
+  }
+  static size_t cache_slot(int64_t key) {
+    return size_t((uint64_t(key) * 0x9e3779b97f4a7c15ULL) >> (64 - kCacheBits));
   }
 
   int32_t find_brick(int64_t key) const {
@@ -387,6 +500,9 @@ class BlockGrid {
     int32_t* slots = bricks_.push_row();
     std::fill(slots, slots + kBrickBlocks, -1);
     place(key, b);
+    const size_t h = cache_slot(key);  // a cached absence of this brick ends here
+    cache_keys_[h] = key;
+    cache_rows_[h] = slots;
     return b;
   }
 
@@ -415,7 +531,8 @@ class BlockGrid {
   RowStore<Chunk> chunks_;
   static constexpr int kCacheBits = 8;
   mutable int64_t cache_keys_[1 << kCacheBits];
-  mutable int32_t cache_vals_[1 << kCacheBits];
+  mutable const int32_t* cache_rows_[1 << kCacheBits];
+  int32_t empty_brick_[kBrickBlocks];  // every block empty: the row of a missing brick
   std::vector<int64_t> table_keys_;
   std::vector<int32_t> table_vals_;
 };

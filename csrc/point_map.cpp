@@ -28,7 +28,7 @@ inline int octant(float ax, float ay, float az, float bx, float by, float bz) {
 }
 
 // A chunk's slots seen from p: d2[s] = dist2(p, slot s) (the same float32 operations, no FMA),
-// and (view_chunk) bit s of ge[a] / le[a] = slot coordinate a >= / <= p's, for octants. With
+// and (view_chunk) the octant codes of the slots seen from p and of p seen from them. With
 // SSE2 the 3 slots are one register: x and y are loaded with a neighbouring coordinate in
 // lane 3 (ignored), z from one float earlier and rotated, so no lane computes on a
 // non-coordinate. Elsewhere plain loops.
@@ -45,8 +45,8 @@ inline void chunk_dist2(const Chunk& ch, float px, float py, float pz, float* d2
 }
 struct SlotView {
   alignas(16) float d2[4];
-  unsigned ge[3], le[3];
-  unsigned in_range;  // bit s: lo2 <= d2[s] <= hi2
+  alignas(16) int32_t o[4], oj[4];  // octant of slot s seen from p (coordinates >=) and of p seen from it (<=)
+  unsigned in_range;                // bit s: lo2 <= d2[s] <= hi2
 };
 inline void view_chunk(const Chunk& ch, float px, float py, float pz, float lo2, float hi2, SlotView& v) {
   static_assert(Chunk::kCapacity == 3, "one SSE register per coordinate, lane 3 spare");
@@ -59,24 +59,22 @@ inline void view_chunk(const Chunk& ch, float px, float py, float pz, float lo2,
   const __m128 d2 = _mm_add_ps(_mm_add_ps(_mm_mul_ps(dx, dx), _mm_mul_ps(dy, dy)), _mm_mul_ps(dz, dz));
   _mm_store_ps(v.d2, d2);
   v.in_range = unsigned(_mm_movemask_ps(_mm_and_ps(_mm_cmpge_ps(d2, _mm_set1_ps(lo2)), _mm_cmple_ps(d2, _mm_set1_ps(hi2)))));
-  v.ge[0] = unsigned(_mm_movemask_ps(_mm_cmpge_ps(X, PX)));
-  v.ge[1] = unsigned(_mm_movemask_ps(_mm_cmpge_ps(Y, PY)));
-  v.ge[2] = unsigned(_mm_movemask_ps(_mm_cmpge_ps(Z, PZ)));
-  v.le[0] = unsigned(_mm_movemask_ps(_mm_cmple_ps(X, PX)));
-  v.le[1] = unsigned(_mm_movemask_ps(_mm_cmple_ps(Y, PY)));
-  v.le[2] = unsigned(_mm_movemask_ps(_mm_cmple_ps(Z, PZ)));
+  // Octant codes of all lanes at once: 4 [x >=] + 2 [y >=] + [z >=] from the comparison masks.
+  auto code = [](__m128 mx, __m128 my, __m128 mz) {
+    const __m128i c = _mm_or_si128(_mm_or_si128(_mm_and_si128(_mm_castps_si128(mx), _mm_set1_epi32(4)),
+                                                _mm_and_si128(_mm_castps_si128(my), _mm_set1_epi32(2))),
+                                   _mm_and_si128(_mm_castps_si128(mz), _mm_set1_epi32(1)));
+    return c;
+  };
+  _mm_store_si128(reinterpret_cast<__m128i*>(v.o), code(_mm_cmpge_ps(X, PX), _mm_cmpge_ps(Y, PY), _mm_cmpge_ps(Z, PZ)));
+  _mm_store_si128(reinterpret_cast<__m128i*>(v.oj), code(_mm_cmple_ps(X, PX), _mm_cmple_ps(Y, PY), _mm_cmple_ps(Z, PZ)));
 #else
-  const float p[3] = {px, py, pz};
-  const float* q[3] = {ch.x, ch.y, ch.z};
-  for (int a = 0; a < 3; ++a) v.ge[a] = v.le[a] = 0;
   v.in_range = 0;
   for (int s = 0; s < Chunk::kCapacity; ++s) {
     v.d2[s] = dist2(px, py, pz, ch.x[s], ch.y[s], ch.z[s]);
     v.in_range |= unsigned(v.d2[s] >= lo2 && v.d2[s] <= hi2) << s;
-    for (int a = 0; a < 3; ++a) {
-      v.ge[a] |= unsigned(q[a][s] >= p[a]) << s;
-      v.le[a] |= unsigned(q[a][s] <= p[a]) << s;
-    }
+    v.o[s] = octant(px, py, pz, ch.x[s], ch.y[s], ch.z[s]);
+    v.oj[s] = int(ch.x[s] <= px) << 2 | int(ch.y[s] <= py) << 1 | int(ch.z[s] <= pz);
   }
 #endif
 }
@@ -122,60 +120,80 @@ inline float fast_log(float x) {
   return e * 0.693147180559945f + series;
 }
 
-// logp row = log(probs row + 1e-6) for the points idx[0..n).
-NF_CLONES void log_rows(const RowStore<float>& probs, RowStore<float>& logp, const int32_t* idx, size_t n, int M) {
+// The log-probability rows the KL reads are quantised (PointMap::qlogp_): q[k] =
+// round(log(p[k] + 1e-6) * kLogScale) as int16 (|log| <= 13.82, so |q| <= 28295), abs error
+// <= 1 / (2 kLogScale) = 2.4e-4 per class, hence <= 2.4e-4 on a KL; a row is 32 int16 = one
+// cache line for M <= 30 (instead of 2-3 lines of float32), and its last 4 bytes hold the
+// point's exact self term sum_k p[k] log(p[k] + 1e-6) as a float.
+constexpr float kLogScale = 2048.0f;
+
+inline float row_self(const int16_t* q, int W) {
+  float v;
+  std::memcpy(&v, q + W - 2, sizeof v);
+  return v;
+}
+
+// qlogp row (and self term) of the points idx[0..n) from their probability rows.
+NF_CLONES void log_rows(const RowStore<float>& probs, RowStore<int16_t>& qlogp, const int32_t* idx, size_t n, int M) {
   constexpr size_t kAhead = 4;  // the rows are scattered: request them early
+  const int W = qlogp.width();
+  float lp[4096];
   for (size_t s = 0; s < n; ++s) {
     if (s + kAhead < n) {
       const float* a = probs.row(idx[s + kAhead]);
       __builtin_prefetch(a);
       __builtin_prefetch(a + M - 1);
-      float* b = logp.row(idx[s + kAhead]);
-      __builtin_prefetch(b, 1);
-      __builtin_prefetch(b + M - 1, 1);
+      __builtin_prefetch(qlogp.row(idx[s + kAhead]), 1);
     }
     const float* __restrict p = probs.row(idx[s]);
-    float* __restrict lp = logp.row(idx[s]);
+    int16_t* __restrict q = qlogp.row(idx[s]);
     for (int k = 0; k < M; ++k) lp[k] = fast_log(p[k] + PointMap::kLogEps);
+    const float self = lane_sum(M, [p, &lp](int k) { return p[k] * lp[k]; });
+    // Round to nearest: lp * scale <= 0.5 always (p <= 1), so truncating x - 0.5 toward zero
+    // rounds x.
+    for (int k = 0; k < M; ++k) q[k] = int16_t(int32_t(lp[k] * kLogScale - 0.5f));
+    for (int k = M; k < W - 2; ++k) q[k] = 0;
+    std::memcpy(q + W - 2, &self, sizeof self);
   }
 }
 
-// out[i] = max over the links j of i of KL(p_i || p_j) (0 without links) for i in idx[0..n).
-NF_CLONES void kl_rows(const RowStore<float>& probs, const RowStore<float>& logp, const RowStore<int32_t>& links,
+// out[i] = max over the links j of i of KL(p_i || p_j) (0 without links) for i in idx[0..n):
+// self_i - sum_k p_i[k] q_j[k] / kLogScale.
+NF_CLONES void kl_rows(const RowStore<float>& probs, const RowStore<int16_t>& qlogp, const RowStore<int32_t>& links,
                        const int32_t* idx, size_t n, int M, RowStore<float>& out) {
   // The rows are scattered in memory, so they are requested early, in two stages: the point's
-  // own rows (links, probs, log-probs) kFar places ahead, the log-prob rows of its links
+  // own rows (links, probs, self term) kFar places ahead, the log-prob rows of its links
   // kNear places ahead (its link row has arrived by then). A row of M floats is not aligned
   // to a cache line: both ends are requested.
   constexpr size_t kFar = 8, kNear = 4;
-  auto both_ends = [M](const float* row) {
-    __builtin_prefetch(row);
-    __builtin_prefetch(row + M - 1);
-  };
+  const int W = qlogp.width();
   for (size_t s = 0; s < n; ++s) {
     if (s + kFar < n) {
       const int32_t a = idx[s + kFar];
       __builtin_prefetch(links.row(a));
-      both_ends(probs.row(a));
-      both_ends(logp.row(a));
+      __builtin_prefetch(probs.row(a));
+      __builtin_prefetch(probs.row(a) + M - 1);
+      __builtin_prefetch(qlogp.row(a) + W - 2);
     }
     if (s + kNear < n) {
       const int32_t* la = links.row(idx[s + kNear]);
       for (int o = 0; o < PointMap::kOctants; ++o)
-        if (la[o] >= 0) both_ends(logp.row(la[o]));
+        if (la[o] >= 0) {
+          __builtin_prefetch(qlogp.row(la[o]));
+          __builtin_prefetch(qlogp.row(la[o]) + M - 1);
+        }
     }
     const int32_t i = idx[s];
     const float* p = probs.row(i);
-    const float* lp = logp.row(i);
-    const float self = lane_sum(M, [p, lp](int k) { return p[k] * lp[k]; });
+    const float self = row_self(qlogp.row(i), W);
     float best = 0.0f;
     bool any = false;
     const int32_t* L = links.row(i);
     for (int o = 0; o < PointMap::kOctants; ++o) {
       const int32_t j = L[o];
       if (j < 0) continue;
-      const float* lq = logp.row(j);
-      const float kl = self - lane_sum(M, [p, lq](int k) { return p[k] * lq[k]; });
+      const int16_t* lq = qlogp.row(j);
+      const float kl = self - lane_sum(M, [p, lq](int k) { return p[k] * float(lq[k]); }) * (1.0f / kLogScale);
       if (!any || kl > best) best = kl;
       any = true;
     }
@@ -187,74 +205,316 @@ NF_CLONES void kl_rows(const RowStore<float>& probs, const RowStore<float>& logp
 #define NF_HAVE_AVX2_KL 1
 // kl_rows for AVX2 machines, chosen at run time (the wheel's baseline is SSE2): the 8
 // neighbour dot products of a point are accumulated in 8 registers and reduced together with
-// a horizontal-add tree, and the row tail (M % 8 classes) is read with a masked load, so a
-// point costs about 3 loads and 3 multiply-adds per row instead of a scalar tail and a
-// reduction per link. Same sums up to the order of the additions.
-// 8 lanes of partial sums of a[k] * b[k], k < 8 * full + tail.
-__attribute__((target("avx2"))) inline __m256 dot8(const float* a, const float* b, int full, int tail, __m256i tmask) {
-  __m256 acc = _mm256_setzero_ps();
-  for (int k = 0; k < full; ++k)
-    acc = _mm256_add_ps(acc, _mm256_mul_ps(_mm256_loadu_ps(a + 8 * k), _mm256_loadu_ps(b + 8 * k)));
-  if (tail)
-    acc = _mm256_add_ps(acc, _mm256_mul_ps(_mm256_maskload_ps(a + 8 * full, tmask), _mm256_maskload_ps(b + 8 * full, tmask)));
-  return acc;
+// a horizontal-add tree, and the row tail (M % 8 classes) of p is read with a masked load
+// (zeros), so a point costs about 2 loads, a conversion and a multiply-add per 8 classes and
+// link. The quantised rows are read whole 8 at a time: lanes past M read the row's padding
+// (finite values) and are multiplied by the zero lanes of p. Same sums up to the order of the
+// additions.
+__attribute__((target("avx2"))) inline __m256 madd(__m256 a, __m256 b, float c) {
+  return _mm256_add_ps(_mm256_set1_ps(c), _mm256_mul_ps(a, b));  // no FMA: as the scalar code
 }
 
-__attribute__((target("avx2"))) void kl_rows_avx2(const RowStore<float>& probs, const RowStore<float>& logp,
-                                                  const RowStore<int32_t>& links, const int32_t* idx, size_t n,
-                                                  int M, RowStore<float>& out) {
-  const int full = M / 8, tail = M % 8;
+// fast_log of 8 lanes: the same float operations as fast_log, so the same values.
+__attribute__((target("avx2"))) inline __m256 fast_log8(__m256 x) {
+  const __m256i u = _mm256_castps_si256(x);
+  const __m256 e = _mm256_cvtepi32_ps(_mm256_sub_epi32(_mm256_srli_epi32(u, 23), _mm256_set1_epi32(127)));
+  const __m256 m = _mm256_castsi256_ps(
+      _mm256_or_si256(_mm256_and_si256(u, _mm256_set1_epi32(0x007fffff)), _mm256_set1_epi32(0x3f800000)));
+  const __m256 one = _mm256_set1_ps(1.0f);
+  const __m256 s = _mm256_div_ps(_mm256_sub_ps(m, one), _mm256_add_ps(m, one));
+  const __m256 s2 = _mm256_mul_ps(s, s);
+  __m256 t = _mm256_set1_ps(2.0f / 13);
+  t = madd(s2, t, 2.0f / 11);
+  t = madd(s2, t, 2.0f / 9);
+  t = madd(s2, t, 2.0f / 7);
+  t = madd(s2, t, 2.0f / 5);
+  t = madd(s2, t, 2.0f / 3);
+  t = madd(s2, t, 2.0f);
+  return _mm256_add_ps(_mm256_mul_ps(e, _mm256_set1_ps(0.693147180559945f)), _mm256_mul_ps(s, t));
+}
+
+// log_rows for AVX2 machines: 8 classes at a time, the row tail read with a masked load
+// (zeros: they add 0 to the self term and give finite padding that the KL multiplies by 0).
+__attribute__((target("avx2"))) void log_rows_avx2(const RowStore<float>& probs, RowStore<int16_t>& qlogp,
+                                                   const int32_t* idx, size_t n, int M) {
+  constexpr size_t kAhead = 4;
+  const int W = qlogp.width();
+  const int nch = (M + 7) / 8, tail = M % 8;
   alignas(32) int32_t mask_bits[8];
-  for (int l = 0; l < 8; ++l) mask_bits[l] = l < tail ? -1 : 0;
+  for (int l = 0; l < 8; ++l) mask_bits[l] = (tail == 0 || l < tail) ? -1 : 0;
   const __m256i tmask = _mm256_load_si256(reinterpret_cast<const __m256i*>(mask_bits));
+  const __m256 eps = _mm256_set1_ps(PointMap::kLogEps), scale = _mm256_set1_ps(kLogScale), half = _mm256_set1_ps(0.5f);
+  for (size_t s = 0; s < n; ++s) {
+    if (s + kAhead < n) {
+      const float* a = probs.row(idx[s + kAhead]);
+      __builtin_prefetch(a);
+      __builtin_prefetch(a + M - 1);
+      __builtin_prefetch(qlogp.row(idx[s + kAhead]), 1);
+    }
+    const float* p = probs.row(idx[s]);
+    int16_t* q = qlogp.row(idx[s]);
+    __m256 acc = _mm256_setzero_ps();
+    for (int c = 0; c < nch; ++c) {
+      const __m256 pc = c == nch - 1 ? _mm256_maskload_ps(p + 8 * c, tmask) : _mm256_loadu_ps(p + 8 * c);
+      const __m256 v = fast_log8(_mm256_add_ps(pc, eps));
+      acc = _mm256_add_ps(acc, _mm256_mul_ps(pc, v));
+      // Round to nearest: v * scale <= 0.5 (p <= 1), so truncating x - 0.5 rounds x.
+      const __m256i qi = _mm256_cvttps_epi32(_mm256_sub_ps(_mm256_mul_ps(v, scale), half));
+      _mm_storeu_si128(reinterpret_cast<__m128i*>(q + 8 * c),
+                       _mm_packs_epi32(_mm256_castsi256_si128(qi), _mm256_extracti128_si256(qi, 1)));
+    }
+    for (int k = 8 * nch; k < W - 2; ++k) q[k] = 0;
+    __m128 h = _mm_add_ps(_mm256_castps256_ps128(acc), _mm256_extractf128_ps(acc, 1));
+    h = _mm_add_ps(h, _mm_movehl_ps(h, h));
+    h = _mm_add_ss(h, _mm_shuffle_ps(h, h, 1));
+    const float self = _mm_cvtss_f32(h);
+    std::memcpy(q + W - 2, &self, sizeof self);
+  }
+}
+
+// Classes 8c..8c+7 of a quantised row as floats.
+__attribute__((target("avx2"))) inline __m256 qchunk(const int16_t* row, int c) {
+  return _mm256_cvtepi32_ps(_mm256_cvtepi16_epi32(_mm_loadu_si128(reinterpret_cast<const __m128i*>(row + 8 * c))));
+}
+
+// NCH = ceil(M / 8) chunks of 8 classes known at compile time (0: any M, a run-time loop):
+// then p's chunks and the 8 accumulators stay in registers.
+template <int NCH>
+__attribute__((target("avx2"))) void kl_rows_avx2_t(const RowStore<float>& probs, const RowStore<int16_t>& qlogp,
+                                                    const RowStore<int32_t>& links, const int32_t* idx, size_t n,
+                                                    int M, RowStore<float>& out) {
+  const int full = M / 8, tail = M % 8;
+  const int W = qlogp.width();
+  alignas(32) int32_t mask_bits[8];
+  for (int l = 0; l < 8; ++l) mask_bits[l] = (tail == 0 || l < tail) ? -1 : 0;
+  const __m256i tmask = _mm256_load_si256(reinterpret_cast<const __m256i*>(mask_bits));
+  const __m256 neg_inf = _mm256_set1_ps(-std::numeric_limits<float>::infinity());
   constexpr size_t kFar = 8, kNear = 4;
+  // The neighbours' row addresses are computed once, kNear points ahead, when they are
+  // requested, and kept in a ring (a missing link: the point's own row, masked out below).
+  constexpr size_t kRing = 8;
+  static_assert(kRing > kNear && (kRing & (kRing - 1)) == 0, "ring of a power of two");
+  const int16_t* ring[kRing][PointMap::kOctants];
+  auto rows_of = [&](size_t t) {
+    const int32_t a = idx[t];
+    const int32_t* la = links.row(a);
+    const int16_t* own = qlogp.row(a);
+    const int16_t** r = ring[t & (kRing - 1)];
+    for (int o = 0; o < PointMap::kOctants; ++o) r[o] = la[o] >= 0 ? qlogp.row(la[o]) : own;
+  };
+  for (size_t t = 0; t < std::min(n, kNear); ++t) rows_of(t);
   for (size_t s = 0; s < n; ++s) {
     if (s + kFar < n) {
       const int32_t a = idx[s + kFar];
       __builtin_prefetch(links.row(a));
       __builtin_prefetch(probs.row(a));
       __builtin_prefetch(probs.row(a) + M - 1);
-      __builtin_prefetch(logp.row(a));
-      __builtin_prefetch(logp.row(a) + M - 1);
+      __builtin_prefetch(qlogp.row(a) + W - 2);
     }
     if (s + kNear < n) {
-      const int32_t* la = links.row(idx[s + kNear]);
-      for (int o = 0; o < PointMap::kOctants; ++o)
-        if (la[o] >= 0) {
-          __builtin_prefetch(logp.row(la[o]));
-          __builtin_prefetch(logp.row(la[o]) + M - 1);
-        }
+      rows_of(s + kNear);
+      const int16_t* const* r = ring[(s + kNear) & (kRing - 1)];
+      for (int o = 0; o < PointMap::kOctants; ++o) {
+        __builtin_prefetch(r[o]);
+        if (W > 32) __builtin_prefetch(r[o] + M - 1);
+      }
     }
     const int32_t i = idx[s];
     const float* p = probs.row(i);
-    const float* lp = logp.row(i);
+    const int16_t* lp = qlogp.row(i);
     const int32_t* L = links.row(i);
+    const __m256i Lv = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(L));
+    const __m256 valid = _mm256_castsi256_ps(_mm256_cmpgt_epi32(Lv, _mm256_set1_epi32(-1)));
+    const int16_t* const* q = ring[s & (kRing - 1)];
     __m256 acc[PointMap::kOctants];
-    alignas(32) int32_t valid_bits[PointMap::kOctants];
-    for (int o = 0; o < PointMap::kOctants; ++o) {
-      const int32_t j = L[o];
-      valid_bits[o] = j >= 0 ? -1 : 0;
-      acc[o] = dot8(p, j >= 0 ? logp.row(j) : lp, full, tail, tmask);  // a missing link: masked out below
+    if (NCH > 0) {
+#pragma GCC unroll 4
+      for (int c = 0; c < (NCH > 0 ? NCH : 1); ++c) {
+        const __m256 pc = c == NCH - 1 ? _mm256_maskload_ps(p + 8 * c, tmask) : _mm256_loadu_ps(p + 8 * c);
+#pragma GCC unroll 8
+        for (int o = 0; o < PointMap::kOctants; ++o) {
+          const __m256 prod = _mm256_mul_ps(pc, qchunk(q[o], c));
+          acc[o] = c == 0 ? prod : _mm256_add_ps(acc[o], prod);
+        }
+      }
+    } else {
+      for (int o = 0; o < PointMap::kOctants; ++o) acc[o] = _mm256_setzero_ps();
+      for (int c = 0; c < full + (tail != 0); ++c) {
+        const __m256 pc = c == full ? _mm256_maskload_ps(p + 8 * c, tmask) : _mm256_loadu_ps(p + 8 * c);
+        for (int o = 0; o < PointMap::kOctants; ++o) acc[o] = _mm256_add_ps(acc[o], _mm256_mul_ps(pc, qchunk(q[o], c)));
+      }
     }
-    const __m256 self_v = dot8(p, lp, full, tail, tmask);
-    __m128 sh = _mm_add_ps(_mm256_castps256_ps128(self_v), _mm256_extractf128_ps(self_v, 1));
-    sh = _mm_add_ps(sh, _mm_movehl_ps(sh, sh));
-    sh = _mm_add_ss(sh, _mm_shuffle_ps(sh, sh, 1));
-    const float self = _mm_cvtss_f32(sh);
+    const float self = row_self(lp, W);
     // sums[o] = total of acc[o]: hadd tree, then the two 128-bit halves added.
     const __m256 t0 = _mm256_hadd_ps(_mm256_hadd_ps(acc[0], acc[1]), _mm256_hadd_ps(acc[2], acc[3]));
     const __m256 t1 = _mm256_hadd_ps(_mm256_hadd_ps(acc[4], acc[5]), _mm256_hadd_ps(acc[6], acc[7]));
     const __m256 sums = _mm256_add_ps(_mm256_permute2f128_ps(t0, t1, 0x20), _mm256_permute2f128_ps(t0, t1, 0x31));
-    const __m256 kl = _mm256_sub_ps(_mm256_set1_ps(self), sums);
-    const __m256 valid = _mm256_castsi256_ps(_mm256_load_si256(reinterpret_cast<const __m256i*>(valid_bits)));
-    alignas(32) float klv[8];
-    _mm256_store_ps(klv, _mm256_blendv_ps(_mm256_set1_ps(-std::numeric_limits<float>::infinity()), kl, valid));
-    float best = klv[0];
-    for (int o = 1; o < 8; ++o) best = klv[o] > best ? klv[o] : best;
+    const __m256 kl = _mm256_sub_ps(_mm256_set1_ps(self), _mm256_mul_ps(sums, _mm256_set1_ps(1.0f / kLogScale)));
+    // The maximum over the valid lanes (-inf elsewhere), reduced in registers.
+    __m256 m8 = _mm256_blendv_ps(neg_inf, kl, valid);
+    __m128 m4 = _mm_max_ps(_mm256_castps256_ps128(m8), _mm256_extractf128_ps(m8, 1));
+    m4 = _mm_max_ps(m4, _mm_movehl_ps(m4, m4));
+    m4 = _mm_max_ss(m4, _mm_shuffle_ps(m4, m4, 1));
+    const float best = _mm_cvtss_f32(m4);
     out[i] = best == -std::numeric_limits<float>::infinity() ? 0.0f : best;
   }
 }
+
+// Paper eq. 1 for one row: s = normalise(max(s, in * inv)) per class, with the same float
+// operations in the same order as the portable code (lane_sum's 8 lanes and its reduction
+// tree), so bit for bit the same values; the tail lanes are masked (zeros in, nothing out).
+// Returns whether any bit of s changed. NCH = ceil(M / 8) at compile time, or 0 for any M.
+template <int NCH>
+__attribute__((target("avx2"))) bool fuse_row_avx2_t(float* s, const float* in, float inv, int M) {
+  const int nch = NCH > 0 ? NCH : (M + 7) / 8, tail = M % 8;
+  alignas(32) int32_t mask_bits[8];
+  for (int l = 0; l < 8; ++l) mask_bits[l] = (tail == 0 || l < tail) ? -1 : 0;
+  const __m256i tmask = _mm256_load_si256(reinterpret_cast<const __m256i*>(mask_bits));
+  const __m256 vinv = _mm256_set1_ps(inv);
+  constexpr int kMaxStatic = 4;
+  __m256 f[NCH > 0 ? NCH : kMaxStatic];
+  if (NCH > 0) {
+    __m256 acc = _mm256_setzero_ps();
+#pragma GCC unroll 4
+    for (int c = 0; c < nch; ++c) {
+      const bool last = c == nch - 1;
+      const __m256 sv = last ? _mm256_maskload_ps(s + 8 * c, tmask) : _mm256_loadu_ps(s + 8 * c);
+      const __m256 pv = _mm256_mul_ps(last ? _mm256_maskload_ps(in + 8 * c, tmask) : _mm256_loadu_ps(in + 8 * c), vinv);
+      f[c] = _mm256_max_ps(sv, pv);  // sv > pv ? sv : pv, as the portable code
+      acc = _mm256_add_ps(acc, f[c]);
+    }
+    __m128 b = _mm_add_ps(_mm256_castps256_ps128(acc), _mm256_extractf128_ps(acc, 1));  // a0+a4, a1+a5, ...
+    b = _mm_hadd_ps(b, b);                                                                // (a0+a4)+(a1+a5), ...
+    const float sum = _mm_cvtss_f32(_mm_add_ss(b, _mm_shuffle_ps(b, b, 1)));
+    const __m256 vn = _mm256_set1_ps(1.0f / sum);
+    __m256i diff = _mm256_setzero_si256();
+#pragma GCC unroll 4
+    for (int c = 0; c < nch; ++c) {
+      const bool last = c == nch - 1;
+      const __m256 v = _mm256_mul_ps(f[c], vn);
+      const __m256 old = last ? _mm256_maskload_ps(s + 8 * c, tmask) : _mm256_loadu_ps(s + 8 * c);
+      diff = _mm256_or_si256(diff, _mm256_xor_si256(_mm256_castps_si256(v), _mm256_castps_si256(old)));
+      if (last) {
+        _mm256_maskstore_ps(s + 8 * c, tmask, v);
+      } else {
+        _mm256_storeu_ps(s + 8 * c, v);
+      }
+    }
+    return !_mm256_testz_si256(diff, diff);
+  }
+  // Any M: the portable code.
+  float fused[4096];
+  for (int k = 0; k < M; ++k) {
+    const float p = in[k] * inv;
+    fused[k] = s[k] > p ? s[k] : p;
+  }
+  const float invs = 1.0f / lane_sum(M, [&fused](int k) { return fused[k]; });
+  uint32_t d = 0;
+  for (int k = 0; k < M; ++k) {
+    const float v = fused[k] * invs;
+    uint32_t a, b;
+    std::memcpy(&a, &v, sizeof a);
+    std::memcpy(&b, &s[k], sizeof b);
+    d |= a ^ b;
+    s[k] = v;
+  }
+  return d != 0;
+}
+
+__attribute__((target("avx2"))) bool fuse_row_avx2(float* s, const float* in, float inv, int M) {
+  switch ((M + 7) / 8) {
+    case 1: return fuse_row_avx2_t<1>(s, in, inv, M);
+    case 2: return fuse_row_avx2_t<2>(s, in, inv, M);
+    case 3: return fuse_row_avx2_t<3>(s, in, inv, M);
+    case 4: return fuse_row_avx2_t<4>(s, in, inv, M);
+    default: return fuse_row_avx2_t<0>(s, in, inv, M);
+  }
+}
+
+// The scan phase of PointMap::nearest_stored for AVX2 machines: per row the minimum (d2, index)
+// key over its 8 head chunks and their chains, 4 keys at a time: a chunk's 3 slots (lane 3,
+// a mix of neighbouring coordinates, forced to the largest key) become 64-bit keys d2 bits
+// << 32 | index in one register and are reduced with a 64-bit compare (keys are < 2^63, so
+// signed order is unsigned order). The same keys and minimum as the portable code.
+__attribute__((target("avx2"))) inline void scan_chunk_avx2(const Chunk& ch, __m128 PX, __m128 PY, __m128 PZ,
+                                                            __m256i lane3, __m256i& best) {
+  const __m128 dx = _mm_sub_ps(_mm_loadu_ps(ch.x), PX);
+  const __m128 dy = _mm_sub_ps(_mm_loadu_ps(ch.y), PY);
+  const __m128 zr = _mm_loadu_ps(ch.y + Chunk::kCapacity - 1);  // y2 z0 z1 z2
+  const __m128 dz = _mm_sub_ps(_mm_shuffle_ps(zr, zr, _MM_SHUFFLE(0, 3, 2, 1)), PZ);
+  const __m128 d2 = _mm_add_ps(_mm_add_ps(_mm_mul_ps(dx, dx), _mm_mul_ps(dy, dy)), _mm_mul_ps(dz, dz));
+  const __m256i hi = _mm256_slli_epi64(_mm256_cvtepu32_epi64(_mm_castps_si128(d2)), 32);
+  const __m256i lo = _mm256_cvtepu32_epi64(_mm_loadu_si128(reinterpret_cast<const __m128i*>(ch.id)));
+  const __m256i key = _mm256_or_si256(_mm256_or_si256(hi, lo), lane3);
+  best = _mm256_blendv_epi8(best, key, _mm256_cmpgt_epi64(best, key));
+}
+
+__attribute__((target("avx2"))) void scan_rows_avx2(const BlockGrid& grid, const Chunk* const (*heads)[8],
+                                                    const float* points, int m, float merge2, int32_t* best_out,
+                                                    float* d2_out) {
+  const __m256i lane3 = _mm256_set_epi64x(0x7fffffffffffffffLL, 0, 0, 0);
+  uint32_t none_bits;
+  std::memcpy(&none_bits, &merge2, sizeof none_bits);
+  const int64_t none = int64_t(uint64_t(none_bits) << 32);
+  for (int b = 0; b < m; ++b) {
+    const float* p = points + b * 3;
+    const __m128 PX = _mm_set1_ps(p[0]), PY = _mm_set1_ps(p[1]), PZ = _mm_set1_ps(p[2]);
+    __m256i best = _mm256_set1_epi64x(none);
+    for (int c = 0; c < 8; ++c) scan_chunk_avx2(*heads[b][c], PX, PY, PZ, lane3, best);
+    for (int c = 0; c < 8; ++c)
+      for (int32_t h = heads[b][c]->next; h >= 0; h = grid.chunk(h).next)
+        scan_chunk_avx2(grid.chunk(h), PX, PY, PZ, lane3, best);
+    const __m128i a = _mm256_castsi256_si128(best), c2 = _mm256_extracti128_si256(best, 1);
+    const __m128i m2 = _mm_blendv_epi8(a, c2, _mm_cmpgt_epi64(a, c2));
+    const __m128i m1 = _mm_unpackhi_epi64(m2, m2);
+    const __m128i mm = _mm_blendv_epi8(m2, m1, _mm_cmpgt_epi64(m2, m1));
+    const uint64_t key = uint64_t(_mm_cvtsi128_si64(mm));
+    const bool found = key != uint64_t(none);
+    const uint32_t bits = uint32_t(key >> 32);
+    float best_d2;
+    std::memcpy(&best_d2, &bits, sizeof best_d2);
+    best_out[b] = found ? int32_t(uint32_t(key)) : -1;
+    d2_out[b] = found ? best_d2 : merge2;
+  }
+}
+
+__attribute__((target("avx2"))) void kl_rows_avx2(const RowStore<float>& probs, const RowStore<int16_t>& qlogp,
+                                                  const RowStore<int32_t>& links, const int32_t* idx, size_t n,
+                                                  int M, RowStore<float>& out) {
+  switch ((M + 7) / 8) {
+    case 1: return kl_rows_avx2_t<1>(probs, qlogp, links, idx, n, M, out);
+    case 2: return kl_rows_avx2_t<2>(probs, qlogp, links, idx, n, M, out);
+    case 3: return kl_rows_avx2_t<3>(probs, qlogp, links, idx, n, M, out);
+    case 4: return kl_rows_avx2_t<4>(probs, qlogp, links, idx, n, M, out);
+    default: return kl_rows_avx2_t<0>(probs, qlogp, links, idx, n, M, out);
+  }
+}
 #endif
+
+// The portable fuse of one row (see fuse_row_avx2_t): returns whether any bit changed.
+bool fuse_row(float* s, const float* in, float inv, int M) {
+  // Paper eq. 1: per-class max over views, then normalise.
+  float fused[4096];
+  for (int k = 0; k < M; ++k) {
+    const float p = in[k] * inv;
+    fused[k] = s[k] > p ? s[k] : p;
+  }
+  const float invs = 1.0f / lane_sum(M, [&fused](int k) { return fused[k]; });
+  // Changed bits (not values, so the loop vectorises; a -0.0 for 0.0 only costs a refresh).
+  uint32_t diff = 0;
+  for (int k = 0; k < M; ++k) {
+    const float v = fused[k] * invs;
+    uint32_t a, b;
+    std::memcpy(&a, &v, sizeof a);
+    std::memcpy(&b, &s[k], sizeof b);
+    diff |= a ^ b;
+    s[k] = v;
+  }
+  return diff != 0;
+}
+
+// Whether the AVX2 kernels are used (block_grid.hpp: the CPU, NAVFUSION_NO_AVX2, NF_FORCE_BASELINE).
+inline bool use_avx2() { return nf_avx2_enabled(); }
 
 inline float square32(double r) {
   const float f = static_cast<float>(r);
@@ -293,9 +553,26 @@ constexpr double kMaxCoordinate = 1.0e5;
 
 }  // namespace
 
+#ifdef NF_PROFILE
+}  // namespace navfusion
+#include <chrono>
+#include <cstdio>
+namespace navfusion {
+static double g_t[4], g_it[6]; static long g_n[4], g_calls;
+static double nowt() { return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count(); }
+struct ProfPrint { ~ProfPrint() {
+  fprintf(stderr, "refreshes %ld: log %.3f ms (%ld rows) scan %.3f ms kl %.3f ms (%ld stale) per refresh\n", g_n[0], g_t[0]/g_n[0]*1e3, g_n[1]/g_n[0], g_t[1]/g_n[0]*1e3, g_t[2]/g_n[0]*1e3, g_n[2]/g_n[0]);
+  fprintf(stderr, "integrate %ld calls, us/call: validate %.1f nearest %.1f resolve %.1f fuse/append %.1f link %.1f\n", g_calls, g_it[0]/g_calls*1e6, g_it[1]/g_calls*1e6, g_it[2]/g_calls*1e6, g_it[3]/g_calls*1e6, g_it[4]/g_calls*1e6); } } g_pp;
+#define PROF(k) do { double t_ = nowt(); g_t[k] += t_ - t_last; t_last = t_; } while (0)
+#define IPROF(k) do { double t_ = nowt(); g_it[k] += t_ - t_last; t_last = t_; } while (0)
+#else
+#define PROF(k) do {} while (0)
+#define IPROF(k) do {} while (0)
+#endif
+
 PointMap::PointMap(const PointMapConfig& c)
     : cfg_(c), M_(c.num_classes), grid_(c.block_size), xyz_(3), probs_(c.num_classes),
-      logp_(c.num_classes), links_(kOctants), consistency_(1), flags_(1),
+      qlogp_(c.num_classes + 2 <= 32 ? 32 : (c.num_classes + 2 + 15) / 16 * 16), links_(kOctants), consistency_(1), flags_(1),
       call_head_(kCallBuckets, -1) {
   if (c.num_classes < 1 || c.num_classes > 4096)
     throw InputError("num_classes must be in [1, 4096], got " + std::to_string(c.num_classes));
@@ -409,6 +686,11 @@ void PointMap::nearest_stored(const float* points, int64_t n, int32_t* best_out,
   const Chunk* heads[kBatch][8];
   for (int64_t base = 0; base < n; base += kBatch) {
     const int m = int(std::min<int64_t>(kBatch, n - base));
+#ifdef NF_HAVE_AVX2_KL
+    if (use_avx2()) {
+      grid_.candidates8_rows_avx2(points + base * 3, m, r, slots);
+    } else
+#endif
     for (int b = 0; b < m; ++b) {
       const float* p = points + (base + b) * 3;
       grid_.candidates8(p[0], p[1], p[2], r, slots[b]);
@@ -420,6 +702,12 @@ void PointMap::nearest_stored(const float* points, int64_t n, int32_t* best_out,
         heads[b][c] = &grid_.chunk(h < 0 ? BlockGrid::kNoChunk : h);
         __builtin_prefetch(heads[b][c]);
       }
+#ifdef NF_HAVE_AVX2_KL
+    if (use_avx2()) {
+      scan_rows_avx2(grid_, heads, points + base * 3, m, merge2_, best_out + base, d2_out + base);
+      continue;
+    }
+#endif
     for (int b = 0; b < m; ++b) {
       const float* p = points + (base + b) * 3;
       const float px = p[0], py = p[1], pz = p[2];
@@ -485,20 +773,32 @@ int64_t PointMap::resolve_within_call(const float* points, int64_t n, int32_t* t
     int32_t best = target[r];
     float best_d2 = target_d2[r];
     if (added > 0) {
-      const int64_t x0 = cell(px - re), x1 = cell(px + re), y0 = cell(py - re), y1 = cell(py + re),
-                    z0 = cell(pz - re), z1 = cell(pz + re);
-      for (int64_t cx = x0; cx <= x1; ++cx)
-        for (int64_t cy = y0; cy <= y1; ++cy)
-          for (int64_t cz = z0; cz <= z1; ++cz)
-            for (int32_t e = call_head_[bucket(cx, cy, cz)]; e >= 0; e = call_next_[e]) {
-              const float* q = &call_xyz_[size_t(e) * 3];
-              const float d2 = dist2(px, py, pz, q[0], q[1], q[2]);
-              const int32_t j = first_new + e;
-              if (d2 < best_d2 || (d2 == best_d2 && best >= 0 && j < best)) {
-                best_d2 = d2;
-                best = j;
-              }
-            }
+      // The ball meets cells x0..x1 with x1 <= x0 + 1 per axis: always the 8 cells x0, x0 + 1
+      // (an extra cell is harmless, distances are exact), so the loops have fixed counts (1 or
+      // 2 cells per axis would be unpredictable); the bucket hashes are built from per-axis
+      // products.
+      const int64_t x0 = cell(px - re), y0 = cell(py - re), z0 = cell(pz - re);
+      // (c + 1) * K = c * K + K (mod 2^64): one multiply per axis.
+      constexpr uint64_t KX = 0x9e3779b97f4a7c15ULL, KY = 0xc2b2ae3d27d4eb4fULL, KZ = 0x165667b19e3779f9ULL;
+      const uint64_t ax = uint64_t(x0) * KX, ay = uint64_t(y0) * KY, az = uint64_t(z0) * KZ;
+      const uint64_t hx[2] = {ax, ax + KX}, hy[2] = {ay, ay + KY}, hz[2] = {az, az + KZ};
+      int32_t heads[8];
+#pragma GCC unroll 8
+      for (int m = 0; m < 8; ++m) {
+        uint64_t k = hx[m >> 2] ^ hy[(m >> 1) & 1] ^ hz[m & 1];
+        k ^= k >> 29;
+        heads[m] = call_head_[int(k & (kCallBuckets - 1))];
+      }
+      for (int m = 0; m < 8; ++m)
+        for (int32_t e = heads[m]; e >= 0; e = call_next_[e]) {
+          const float* q = &call_xyz_[size_t(e) * 3];
+          const float d2 = dist2(px, py, pz, q[0], q[1], q[2]);
+          const int32_t j = first_new + e;
+          if (d2 < best_d2 || (d2 == best_d2 && best >= 0 && j < best)) {
+            best_d2 = d2;
+            best = j;
+          }
+        }
     }
     target[r] = best;
     if (best >= 0) continue;
@@ -525,12 +825,18 @@ IntegrateStats PointMap::integrate(const float* points, const float* probs, int6
   // 4. links of the new points: every link is the lexicographic minimum of (d2, index) over
   //    its candidates, so the order of the updates does not matter.
   // Phases 1-2 change nothing, so bad input and capacity are refused before any change.
+#ifdef NF_PROFILE
+  double t_last = nowt(); g_calls++;
+#endif
   inv_sum_.resize(size_t(n));
   validate(points, probs, n, inv_sum_.data());
+  IPROF(0);
   target_.resize(size_t(n));
   target_d2_.resize(size_t(n));
   nearest_stored(points, n, target_.data(), target_d2_.data());
+  IPROF(1);
   const int64_t would = resolve_within_call(points, n, target_.data(), target_d2_.data());
+  IPROF(2);
   if (size() + would > cfg_.max_points)
     throw CapacityError("integrate would store " + std::to_string(size() + would) +
                         " points, more than max_points = " + std::to_string(cfg_.max_points));
@@ -548,14 +854,16 @@ IntegrateStats PointMap::integrate(const float* points, const float* probs, int6
     }
     const float* in = probs + r * M_;
     const float inv = inv_sum_[r];
-    for (int k = 0; k < M_; ++k) p[k] = in[k] * inv;
     if (target_[r] >= 0) {
-      fuse_into(target_[r], p.data());
+      fuse_into(target_[r], in, inv);
     } else {
+      for (int k = 0; k < M_; ++k) p[k] = in[k] * inv;
       append(points[r * 3], points[r * 3 + 1], points[r * 3 + 2], p.data());
     }
   }
+  IPROF(3);
   link_new_points(first_new, static_cast<int32_t>(size()));
+  IPROF(4);
   return stats;
 }
 
@@ -618,23 +926,12 @@ void PointMap::insert_unmerged(const float* points, const float* probs, int64_t 
   link_new_points(first_new, static_cast<int32_t>(size()));
 }
 
-void PointMap::fuse_into(int32_t q, const float* p) {
-  // Paper eq. 1: per-class max over views, then normalise.
-  float* s = probs_.row(q);
-  float fused[4096];
-  for (int k = 0; k < M_; ++k) fused[k] = s[k] > p[k] ? s[k] : p[k];
-  const float inv = 1.0f / lane_sum(M_, [&fused](int k) { return fused[k]; });
-  // Changed bits (not values, so the loop vectorises; a -0.0 for 0.0 only costs a refresh).
-  uint32_t diff = 0;
-  for (int k = 0; k < M_; ++k) {
-    const float v = fused[k] * inv;
-    uint32_t a, b;
-    std::memcpy(&a, &v, sizeof a);
-    std::memcpy(&b, &s[k], sizeof b);
-    diff |= a ^ b;
-    s[k] = v;
-  }
-  const bool changed = diff != 0;
+void PointMap::fuse_into(int32_t q, const float* in, float inv) {
+#ifdef NF_HAVE_AVX2_KL
+  const bool changed = use_avx2() ? fuse_row_avx2(probs_.row(q), in, inv, M_) : fuse_row(probs_.row(q), in, inv, M_);
+#else
+  const bool changed = fuse_row(probs_.row(q), in, inv, M_);
+#endif
   // Unchanged probabilities (e.g. the same one-hot label again) leave the KL cache valid.
   if (changed && !(flags_[q] & kProbsChanged)) {
     flags_[q] |= kProbsChanged;
@@ -649,7 +946,7 @@ int32_t PointMap::append(float px, float py, float pz, const float* p) {
   xyz[1] = py;
   xyz[2] = pz;
   std::memcpy(probs_.push_row(), p, sizeof(float) * M_);
-  logp_.push_row();  // filled by refresh_consistency
+  qlogp_.push_row();  // filled by refresh_consistency
   int32_t* l = links_.push_row();
   std::fill(l, l + kOctants, -1);
   *consistency_.push_row() = 0.0f;
@@ -693,8 +990,8 @@ void PointMap::link_new_points(int32_t first, int32_t end) {
         c.qy = ch.y[s];
         c.qz = ch.z[s];
         // Octant of the slot seen from i (coordinates >= i's) and of i seen from the slot (<=).
-        c.o = int(((v.ge[0] >> s) & 1) << 2 | ((v.ge[1] >> s) & 1) << 1 | ((v.ge[2] >> s) & 1));
-        c.oj = int(((v.le[0] >> s) & 1) << 2 | ((v.le[1] >> s) & 1) << 1 | ((v.le[2] >> s) & 1));
+        c.o = v.o[s];
+        c.oj = v.oj[s];
         n += ((v.in_range >> s) & 1) & unsigned(ch.id[s] != i);
       }
     });
@@ -719,40 +1016,45 @@ void PointMap::link_new_points(int32_t first, int32_t end) {
       c.cur = links_.row(c.j)[c.oj];
       if (c.cur >= 0) __builtin_prefetch(xyz_.row(c.cur));
     }
-    // 4. is i nearer to the old neighbour j than that link (ties: the lower index)?
+    // 4. is i nearer to the old neighbour j than that link (ties: the lower index)? Without
+    //    branching on the answer (a coin toss): the link is always written back, and j is
+    //    appended to the dirty list (room made first) and counted only when newly dirty.
+    size_t nd = dirty_links_.size();
+    dirty_links_.resize(nd + n);
+    int32_t* dl = dirty_links_.data();
     for (size_t k = 0; k < n; ++k) {
       const Candidate& c = cand_[k];
       if (c.j >= first) continue;
-      if (c.cur >= 0) {
-        const float* pk = xyz_.row(c.cur);
-        const float cur_d2 = dist2(c.qx, c.qy, c.qz, pk[0], pk[1], pk[2]);
-        if (c.d2 > cur_d2 || (c.d2 == cur_d2 && !(i < c.cur))) continue;
-      }
-      links_.row(c.j)[c.oj] = i;
-      mark_links_dirty(c.j);
+      const int32_t cur = c.cur;
+      const float* pk = xyz_.row(cur < 0 ? 0 : cur);
+      const float cur_d2 = dist2(c.qx, c.qy, c.qz, pk[0], pk[1], pk[2]);
+      const bool better = (cur < 0) | (c.d2 < cur_d2) | ((c.d2 == cur_d2) & (i < cur));
+      links_.row(c.j)[c.oj] = better ? i : cur;
+      uint8_t& f = flags_[c.j];
+      dl[nd] = c.j;
+      nd += better & !(f & kLinksChanged);
+      f |= better ? kLinksChanged : 0;
     }
+    dirty_links_.resize(nd);
     std::copy(own, own + kOctants, links_.row(i));
   }
 }
 
-#ifdef NF_PROFILE
-}  // namespace navfusion
-#include <chrono>
-#include <cstdio>
-namespace navfusion {
-static double g_t[4]; static long g_n[4];
-static double nowt() { return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count(); }
-struct ProfPrint { ~ProfPrint() { fprintf(stderr, "refreshes %ld: log %.3f ms (%ld rows) scan %.3f ms kl %.3f ms (%ld stale) per refresh\n", g_n[0], g_t[0]/g_n[0]*1e3, g_n[1]/g_n[0], g_t[1]/g_n[0]*1e3, g_t[2]/g_n[0]*1e3, g_n[2]/g_n[0]); } } g_pp;
-#define PROF(k) do { double t_ = nowt(); g_t[k] += t_ - t_last; t_last = t_; } while (0)
-#else
-#define PROF(k) do {} while (0)
-#endif
 void PointMap::refresh_consistency() {
   if (!consistency_dirty()) return;
 #ifdef NF_PROFILE
   double t_last = nowt(); g_n[0]++; g_n[1] += dirty_probs_.size();
 #endif
-  log_rows(probs_, logp_, dirty_probs_.data(), dirty_probs_.size(), M_);
+#ifdef NF_HAVE_AVX2_KL
+  const bool avx2 = use_avx2();
+  if (avx2) {
+    log_rows_avx2(probs_, qlogp_, dirty_probs_.data(), dirty_probs_.size(), M_);
+  } else {
+    log_rows(probs_, qlogp_, dirty_probs_.data(), dirty_probs_.size(), M_);
+  }
+#else
+  log_rows(probs_, qlogp_, dirty_probs_.data(), dirty_probs_.size(), M_);
+#endif
   PROF(0);
   const int64_t P = size();
   // A point's KL is stale if its probabilities or links changed, or if the probabilities of a
@@ -775,9 +1077,15 @@ void PointMap::refresh_consistency() {
     const uint8_t* F = &flags_[base];
     const int64_t rows = std::min<int64_t>(RowStore<int32_t>::kRows, P - base);
     for (int64_t r = 0; r < rows; ++r) {
+      // The links in pairs (4 loads instead of 8: the loop is bound by loads), each split by
+      // sign-extending moves and shifts.
       const int32_t* l = L + r * kOctants;
-      const unsigned stale = F[r] | C[l[0]] | C[l[1]] | C[l[2]] | C[l[3]] | C[l[4]] | C[l[5]] |
-                             C[l[6]] | C[l[7]];
+      uint64_t pr[kOctants / 2];
+      for (int q = 0; q < kOctants / 2; ++q) std::memcpy(&pr[q], l + 2 * q, sizeof(uint64_t));
+      auto lo = [](uint64_t v) { return int64_t(int32_t(uint32_t(v))); };
+      auto hi = [](uint64_t v) { return int64_t(v) >> 32; };
+      const unsigned stale = F[r] | C[lo(pr[0])] | C[hi(pr[0])] | C[lo(pr[1])] | C[hi(pr[1])] | C[lo(pr[2])] |
+                             C[hi(pr[2])] | C[lo(pr[3])] | C[hi(pr[3])];
       // Branch-free append (about one point in seven is stale: a branch would mispredict).
       out[count] = int32_t(base + r);
       count += stale != 0;
@@ -785,14 +1093,13 @@ void PointMap::refresh_consistency() {
   }
   PROF(1);
 #ifdef NF_HAVE_AVX2_KL
-  static const bool avx2 = __builtin_cpu_supports("avx2");
   if (avx2) {
-    kl_rows_avx2(probs_, logp_, links_, stale_.data(), count, M_, consistency_);
+    kl_rows_avx2(probs_, qlogp_, links_, stale_.data(), count, M_, consistency_);
   } else {
-    kl_rows(probs_, logp_, links_, stale_.data(), count, M_, consistency_);
+    kl_rows(probs_, qlogp_, links_, stale_.data(), count, M_, consistency_);
   }
 #else
-  kl_rows(probs_, logp_, links_, stale_.data(), count, M_, consistency_);
+  kl_rows(probs_, qlogp_, links_, stale_.data(), count, M_, consistency_);
 #endif
   PROF(2);
 #ifdef NF_PROFILE
@@ -903,7 +1210,7 @@ size_t PointMap::nbytes() const {
                           call_next_.capacity() + call_touched_.capacity()) * sizeof(int32_t) +
                          (target_d2_.capacity() + inv_sum_.capacity() + call_xyz_.capacity()) * sizeof(float) +
                          changed_.capacity() + cand_.capacity() * sizeof(Candidate);
-  return xyz_.nbytes() + probs_.nbytes() + logp_.nbytes() + links_.nbytes() +
+  return xyz_.nbytes() + probs_.nbytes() + qlogp_.nbytes() + links_.nbytes() +
          consistency_.nbytes() + flags_.nbytes() +
          (dirty_probs_.capacity() + dirty_links_.capacity()) * sizeof(int32_t) +
          grid_.nbytes() + scratch + sizeof(*this);
@@ -913,7 +1220,7 @@ void PointMap::clear() {
   grid_.clear();
   xyz_.clear();
   probs_.clear();
-  logp_.clear();
+  qlogp_.clear();
   links_.clear();
   consistency_.clear();
   flags_.clear();
