@@ -7,10 +7,10 @@
 #            time is up — killed, it leaves its last checkpoint in /tmp/train.
 #   PHASE=2  resume that run (resume=...) for TRAIN_S seconds, then evaluate the checkpoint and
 #            the corners+fixed3d baseline on the same 200 val episodes.
-#   PHASE=3  speed only: the bare agent on 1 and 16 processes, collection scaling 1 -> 16, then
-#            training throughput for SYNC_S seconds with synchronous collection and ASYNC_S
-#            seconds with asynchronous collection (collector.sync=false, ASYNC_DPB decisions per
-#            worker batch); metrics_sync.csv and metrics_async.csv land in $OUT.
+#   PHASE=3  speed only: collection scaling 1 -> 16, training throughput for ASYNC_S seconds
+#            with asynchronous collection (collector.sync=false, ASYNC_DPB decisions per worker
+#            batch), the bare agent on 1 and 16 processes, then SYNC_S seconds (0: skip) with
+#            synchronous collection; metrics_async.csv and metrics_sync.csv land in $OUT.
 # Results land in $OUT (the device tool's output folder).
 set -u
 export OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 PYTHONPATH=/tmp/pylib
@@ -39,9 +39,11 @@ if [ "${PHASE:-1}" = 3 ]; then
   train ${ASYNC_S:-200} collector.sync=false collector.decisions_per_batch=${ASYNC_DPB:-60}
   cp /tmp/train/metrics.csv $OUT/metrics_async.csv 2>/dev/null
   timeout 120 python $REPO/benchmarks/agent_scaling.py --workers ${AGENT_K:-1,16} --episodes 3 | tee $OUT/agent_scaling.txt
-  rm -rf /tmp/train
-  train ${SYNC_S:-200}
-  cp /tmp/train/metrics.csv $OUT/metrics_sync.csv 2>/dev/null
+  if [ "${SYNC_S:-200}" != 0 ]; then
+    rm -rf /tmp/train
+    train ${SYNC_S:-200}
+    cp /tmp/train/metrics.csv $OUT/metrics_sync.csv 2>/dev/null
+  fi
   rm -f $OUT/metrics.csv
 elif [ "${PHASE:-1}" = 1 ]; then
   # One core: the bare agent pipeline (corners, noisy predictor), the per-core reference.
