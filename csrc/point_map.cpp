@@ -360,6 +360,8 @@ __attribute__((target("avx2"))) void kl_rows_avx2_t(const RowStore<float>& probs
   }
 }
 
+bool fuse_row(float* s, const float* in, float inv, int M);  // below
+
 // Paper eq. 1 for one row: s = normalise(max(s, in * inv)) per class, with the same float
 // operations in the same order as the portable code (lane_sum's 8 lanes and its reduction
 // tree), so bit for bit the same values; the tail lanes are masked (zeros in, nothing out).
@@ -402,23 +404,7 @@ __attribute__((target("avx2"))) bool fuse_row_avx2_t(float* s, const float* in, 
     }
     return !_mm256_testz_si256(diff, diff);
   }
-  // Any M: the portable code.
-  float fused[4096];
-  for (int k = 0; k < M; ++k) {
-    const float p = in[k] * inv;
-    fused[k] = s[k] > p ? s[k] : p;
-  }
-  const float invs = 1.0f / lane_sum(M, [&fused](int k) { return fused[k]; });
-  uint32_t d = 0;
-  for (int k = 0; k < M; ++k) {
-    const float v = fused[k] * invs;
-    uint32_t a, b;
-    std::memcpy(&a, &v, sizeof a);
-    std::memcpy(&b, &s[k], sizeof b);
-    d |= a ^ b;
-    s[k] = v;
-  }
-  return d != 0;
+  return fuse_row(s, in, inv, M);  // any M: the portable code
 }
 
 __attribute__((target("avx2"))) bool fuse_row_avx2(float* s, const float* in, float inv, int M) {
