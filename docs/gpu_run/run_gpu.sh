@@ -12,6 +12,13 @@
 #            batch), the bare agent on 1 and 16 processes, then SYNC_S seconds (0: skip) with
 #            synchronous collection; metrics_async.csv and metrics_sync.csv land in $OUT.
 # Results land in $OUT (the device tool's output folder).
+# Before (on the development machine; .device/ is not in git): the cp312 wheels, ~20 MB,
+#   python3.12 -m pip wheel --no-deps -w .device/wheels .            # navfusion, from this tree
+#   python3.12 -m pip download --no-deps --only-binary=:all: --python-version 3.12 -d .device/wheels \
+#     torchrl==0.14.1 tensordict==0.14.3 embreex trimesh hydra-core omegaconf antlr4-python3-runtime==4.9.3 \
+#     tqdm cloudpickle importlib_metadata packaging pyvers
+#   python3.12 -m pip wheel --no-deps -w .device/wheels scikit-fmm   # no wheel on PyPI
+# and carry .device/wheels with the call.
 set -u
 export OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 PYTHONPATH=/tmp/pylib
 # Workers build their worlds before the first weight sync; torchrl's 60-120 s default is short.
