@@ -79,10 +79,9 @@ inline void view_chunk(const Chunk& ch, float px, float py, float pz, float lo2,
 #endif
 }
 
-// Sum of f(0) + ... + f(n - 1) in 8 independent lanes (two SSE registers, or one AVX
-// register in the AVX2 clones below): no serial dependency chain, so the compiler vectorises
-// it (the order of a float sum is immaterial here: values are compared with tolerances, never
-// bit for bit).
+// Sum of f(0) + ... + f(n - 1) in 8 independent lanes (two SSE registers): no serial
+// dependency chain, so the compiler vectorises it. The AVX2 row fusion (fuse_row_avx2_t)
+// adds in the same lanes and reduction tree, so fusion is bit for bit the same on both paths.
 template <class F>
 inline float lane_sum(int n, F&& f) {
   float a[8] = {0, 0, 0, 0, 0, 0, 0, 0};
@@ -92,17 +91,6 @@ inline float lane_sum(int n, F&& f) {
   for (int l = 0; k < n; ++k, ++l) a[l] += f(k);
   return ((a[0] + a[4]) + (a[1] + a[5])) + ((a[2] + a[6]) + (a[3] + a[7]));
 }
-
-// The vectorised loops of the consistency refresh are compiled twice, for baseline x86-64
-// (SSE2, what wheels target) and for AVX2, and the loader picks one at run time (GCC
-// target_clones, an ifunc). Neither clone enables FMA, so results only differ in summation
-// order. Elsewhere the attribute is empty.
-#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && !defined(__AVX2__) && \
-    !defined(__SANITIZE_ADDRESS__)
-#define NF_CLONES __attribute__((target_clones("avx2", "default")))
-#else
-#define NF_CLONES
-#endif
 
 // Natural log of a positive normal float, |error| < 2e-6 (float rounding of the exponent
 // term dominates): log(m 2^e) = e ln 2 + 2 atanh(s), s = (m - 1) / (m + 1), m in [1, 2).
@@ -133,18 +121,35 @@ inline float row_self(const int16_t* q, int W) {
   return v;
 }
 
+// The rows a refresh reads are scattered, so they are requested a few points ahead:
+// the probability and qlogp rows of point idx[s] for the log pass (if s < n) ...
+__attribute__((always_inline)) inline void prefetch_log_rows(const RowStore<float>& probs, const RowStore<int16_t>& qlogp, const int32_t* idx,
+                              size_t s, size_t n, int M) {
+  if (s >= n) return;
+  const float* a = probs.row(idx[s]);
+  __builtin_prefetch(a);
+  __builtin_prefetch(a + M - 1);
+  __builtin_prefetch(qlogp.row(idx[s]), 1);
+}
+// ... and, for the KL, its links, its probabilities (both ends: a row of M floats is not
+// aligned to a cache line) and its self term.
+__attribute__((always_inline)) inline void prefetch_kl_rows(const RowStore<float>& probs, const RowStore<int16_t>& qlogp,
+                             const RowStore<int32_t>& links, const int32_t* idx, size_t s, size_t n, int M) {
+  if (s >= n) return;
+  const int32_t a = idx[s];
+  __builtin_prefetch(links.row(a));
+  __builtin_prefetch(probs.row(a));
+  __builtin_prefetch(probs.row(a) + M - 1);
+  __builtin_prefetch(qlogp.row(a) + qlogp.width() - 2);
+}
+
 // qlogp row (and self term) of the points idx[0..n) from their probability rows.
-NF_CLONES void log_rows(const RowStore<float>& probs, RowStore<int16_t>& qlogp, const int32_t* idx, size_t n, int M) {
+void log_rows(const RowStore<float>& probs, RowStore<int16_t>& qlogp, const int32_t* idx, size_t n, int M) {
   constexpr size_t kAhead = 4;  // the rows are scattered: request them early
   const int W = qlogp.width();
   float lp[4096];
   for (size_t s = 0; s < n; ++s) {
-    if (s + kAhead < n) {
-      const float* a = probs.row(idx[s + kAhead]);
-      __builtin_prefetch(a);
-      __builtin_prefetch(a + M - 1);
-      __builtin_prefetch(qlogp.row(idx[s + kAhead]), 1);
-    }
+    prefetch_log_rows(probs, qlogp, idx, s + kAhead, n, M);
     const float* __restrict p = probs.row(idx[s]);
     int16_t* __restrict q = qlogp.row(idx[s]);
     for (int k = 0; k < M; ++k) lp[k] = fast_log(p[k] + PointMap::kLogEps);
@@ -159,7 +164,7 @@ NF_CLONES void log_rows(const RowStore<float>& probs, RowStore<int16_t>& qlogp, 
 
 // out[i] = max over the links j of i of KL(p_i || p_j) (0 without links) for i in idx[0..n):
 // self_i - sum_k p_i[k] q_j[k] / kLogScale.
-NF_CLONES void kl_rows(const RowStore<float>& probs, const RowStore<int16_t>& qlogp, const RowStore<int32_t>& links,
+void kl_rows(const RowStore<float>& probs, const RowStore<int16_t>& qlogp, const RowStore<int32_t>& links,
                        const int32_t* idx, size_t n, int M, RowStore<float>& out) {
   // The rows are scattered in memory, so they are requested early, in two stages: the point's
   // own rows (links, probs, self term) kFar places ahead, the log-prob rows of its links
@@ -168,13 +173,7 @@ NF_CLONES void kl_rows(const RowStore<float>& probs, const RowStore<int16_t>& ql
   constexpr size_t kFar = 8, kNear = 4;
   const int W = qlogp.width();
   for (size_t s = 0; s < n; ++s) {
-    if (s + kFar < n) {
-      const int32_t a = idx[s + kFar];
-      __builtin_prefetch(links.row(a));
-      __builtin_prefetch(probs.row(a));
-      __builtin_prefetch(probs.row(a) + M - 1);
-      __builtin_prefetch(qlogp.row(a) + W - 2);
-    }
+    prefetch_kl_rows(probs, qlogp, links, idx, s + kFar, n, M);
     if (s + kNear < n) {
       const int32_t* la = links.row(idx[s + kNear]);
       for (int o = 0; o < PointMap::kOctants; ++o)
@@ -245,12 +244,7 @@ __attribute__((target("avx2"))) void log_rows_avx2(const RowStore<float>& probs,
   const __m256i tmask = _mm256_load_si256(reinterpret_cast<const __m256i*>(mask_bits));
   const __m256 eps = _mm256_set1_ps(PointMap::kLogEps), scale = _mm256_set1_ps(kLogScale), half = _mm256_set1_ps(0.5f);
   for (size_t s = 0; s < n; ++s) {
-    if (s + kAhead < n) {
-      const float* a = probs.row(idx[s + kAhead]);
-      __builtin_prefetch(a);
-      __builtin_prefetch(a + M - 1);
-      __builtin_prefetch(qlogp.row(idx[s + kAhead]), 1);
-    }
+    prefetch_log_rows(probs, qlogp, idx, s + kAhead, n, M);
     const float* p = probs.row(idx[s]);
     int16_t* q = qlogp.row(idx[s]);
     __m256 acc = _mm256_setzero_ps();
@@ -304,13 +298,7 @@ __attribute__((target("avx2"))) void kl_rows_avx2_t(const RowStore<float>& probs
   };
   for (size_t t = 0; t < std::min(n, kNear); ++t) rows_of(t);
   for (size_t s = 0; s < n; ++s) {
-    if (s + kFar < n) {
-      const int32_t a = idx[s + kFar];
-      __builtin_prefetch(links.row(a));
-      __builtin_prefetch(probs.row(a));
-      __builtin_prefetch(probs.row(a) + M - 1);
-      __builtin_prefetch(qlogp.row(a) + W - 2);
-    }
+    prefetch_kl_rows(probs, qlogp, links, idx, s + kFar, n, M);
     if (s + kNear < n) {
       rows_of(s + kNear);
       const int16_t* const* r = ring[(s + kNear) & (kRing - 1)];
@@ -499,8 +487,35 @@ bool fuse_row(float* s, const float* in, float inv, int M) {
   return diff != 0;
 }
 
-// Whether the AVX2 kernels are used (block_grid.hpp: the CPU, NAVFUSION_NO_AVX2, NF_FORCE_BASELINE).
+// The kernels PointMap runs: the AVX2 variants where nf_avx2_enabled() (block_grid.hpp: the
+// CPU, NAVFUSION_NO_AVX2, NF_FORCE_BASELINE), else the portable ones.
+#ifdef NF_HAVE_AVX2_KL
 inline bool use_avx2() { return nf_avx2_enabled(); }
+#else
+constexpr bool use_avx2() { return false; }
+#endif
+
+bool fuse_row_any(float* s, const float* in, float inv, int M) {
+#ifdef NF_HAVE_AVX2_KL
+  if (use_avx2()) return fuse_row_avx2(s, in, inv, M);
+#endif
+  return fuse_row(s, in, inv, M);
+}
+
+void log_rows_any(const RowStore<float>& probs, RowStore<int16_t>& qlogp, const int32_t* idx, size_t n, int M) {
+#ifdef NF_HAVE_AVX2_KL
+  if (use_avx2()) return log_rows_avx2(probs, qlogp, idx, n, M);
+#endif
+  log_rows(probs, qlogp, idx, n, M);
+}
+
+void kl_rows_any(const RowStore<float>& probs, const RowStore<int16_t>& qlogp, const RowStore<int32_t>& links,
+                 const int32_t* idx, size_t n, int M, RowStore<float>& out) {
+#ifdef NF_HAVE_AVX2_KL
+  if (use_avx2()) return kl_rows_avx2(probs, qlogp, links, idx, n, M, out);
+#endif
+  kl_rows(probs, qlogp, links, idx, n, M, out);
+}
 
 inline float square32(double r) {
   const float f = static_cast<float>(r);
@@ -830,7 +845,8 @@ IntegrateStats PointMap::integrate(const float* points, const float* probs, int6
   IntegrateStats stats;
   stats.inserted = would;
   stats.fused = n - would;
-  std::vector<float> p(M_);
+  row_.resize(size_t(M_));
+  float* p = row_.data();  // an appended row, normalised
   constexpr int64_t kAhead = 4;  // fuse targets are known: request their rows early
   for (int64_t r = 0; r < n; ++r) {
     if (r + kAhead < n && target_[r + kAhead] >= 0 && target_[r + kAhead] < first_new) {
@@ -844,7 +860,7 @@ IntegrateStats PointMap::integrate(const float* points, const float* probs, int6
       fuse_into(target_[r], in, inv);
     } else {
       for (int k = 0; k < M_; ++k) p[k] = in[k] * inv;
-      append(points[r * 3], points[r * 3 + 1], points[r * 3 + 2], p.data());
+      append(points[r * 3], points[r * 3 + 1], points[r * 3 + 2], p);
     }
   }
   IPROF(3);
@@ -913,11 +929,7 @@ void PointMap::insert_unmerged(const float* points, const float* probs, int64_t 
 }
 
 void PointMap::fuse_into(int32_t q, const float* in, float inv) {
-#ifdef NF_HAVE_AVX2_KL
-  const bool changed = use_avx2() ? fuse_row_avx2(probs_.row(q), in, inv, M_) : fuse_row(probs_.row(q), in, inv, M_);
-#else
-  const bool changed = fuse_row(probs_.row(q), in, inv, M_);
-#endif
+  const bool changed = fuse_row_any(probs_.row(q), in, inv, M_);
   // Unchanged probabilities (e.g. the same one-hot label again) leave the KL cache valid.
   if (changed && !(flags_[q] & kProbsChanged)) {
     flags_[q] |= kProbsChanged;
@@ -1031,16 +1043,7 @@ void PointMap::refresh_consistency() {
 #ifdef NF_PROFILE
   double t_last = nowt(); g_n[0]++; g_n[1] += dirty_probs_.size();
 #endif
-#ifdef NF_HAVE_AVX2_KL
-  const bool avx2 = use_avx2();
-  if (avx2) {
-    log_rows_avx2(probs_, qlogp_, dirty_probs_.data(), dirty_probs_.size(), M_);
-  } else {
-    log_rows(probs_, qlogp_, dirty_probs_.data(), dirty_probs_.size(), M_);
-  }
-#else
-  log_rows(probs_, qlogp_, dirty_probs_.data(), dirty_probs_.size(), M_);
-#endif
+  log_rows_any(probs_, qlogp_, dirty_probs_.data(), dirty_probs_.size(), M_);
   PROF(0);
   const int64_t P = size();
   // A point's KL is stale if its probabilities or links changed, or if the probabilities of a
@@ -1078,15 +1081,7 @@ void PointMap::refresh_consistency() {
     }
   }
   PROF(1);
-#ifdef NF_HAVE_AVX2_KL
-  if (avx2) {
-    kl_rows_avx2(probs_, qlogp_, links_, stale_.data(), count, M_, consistency_);
-  } else {
-    kl_rows(probs_, qlogp_, links_, stale_.data(), count, M_, consistency_);
-  }
-#else
-  kl_rows(probs_, qlogp_, links_, stale_.data(), count, M_, consistency_);
-#endif
+  kl_rows_any(probs_, qlogp_, links_, stale_.data(), count, M_, consistency_);
   PROF(2);
 #ifdef NF_PROFILE
   g_n[2] += count;
@@ -1194,7 +1189,7 @@ size_t PointMap::nbytes() const {
   // changed map are O(P)).
   const size_t scratch = (stale_.capacity() + target_.capacity() + call_head_.capacity() +
                           call_next_.capacity() + call_touched_.capacity()) * sizeof(int32_t) +
-                         (target_d2_.capacity() + inv_sum_.capacity() + call_xyz_.capacity()) * sizeof(float) +
+                         (target_d2_.capacity() + inv_sum_.capacity() + row_.capacity() + call_xyz_.capacity()) * sizeof(float) +
                          changed_.capacity() + cand_.capacity() * sizeof(Candidate);
   return xyz_.nbytes() + probs_.nbytes() + qlogp_.nbytes() + links_.nbytes() +
          consistency_.nbytes() + flags_.nbytes() +

@@ -154,6 +154,7 @@ class PointMap {
   std::vector<int32_t> target_;
   std::vector<float> target_d2_;
   std::vector<float> inv_sum_;
+  std::vector<float> row_;  // one normalised input row
   // The points appended by the current integrate() call, hashed by cells of side
   // > 2 * merge_radius (resolve_within_call): bucket heads, chain links, coordinates.
   static constexpr int kCallBuckets = 4096;
