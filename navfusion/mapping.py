@@ -469,9 +469,10 @@ def fill_fan(mask: np.ndarray, apex, directions: np.ndarray, ranges: np.ndarray)
     (row, col), cell centres at integers; directions (k, 2) unit vectors ordered by bearing and
     spanning < 180 degrees; ranges (k,) >= 0 in cells), or within half a cell of the apex.
 
-    A C++ scanline fill (`csrc/fan_fill.cpp`, ~10 us for a 80-ray fan over 160^2 cells); it
-    sets the same cells as `fill_fan_numpy`, the readable reference (a cell centre exactly on
-    an edge may go either way). Needs no OpenCV, so every machine maps the same cells."""
+    A C++ scanline fill (`csrc/fan_fill.cpp`; ~20 us for an 80-ray fan over 160^2 cells, half
+    of it these checks); it sets the same cells as `fill_fan_numpy`, the readable reference (a
+    cell centre exactly on an edge may go either way). Needs no OpenCV, so every machine maps
+    the same cells."""
     if not (isinstance(mask, np.ndarray) and mask.dtype == np.uint8 and mask.ndim == 2
             and mask.flags.c_contiguous and mask.flags.writeable):
         raise ValueError(f"mask must be a writeable C-contiguous (h, w) uint8 array, got "

@@ -2,10 +2,11 @@
 
 Each step `FMMPlanner.act` turns a goal (a set of map cells) into one discrete action. The
 distance field to the goal comes from Fast Marching (`navfusion.fmm`: a C++ solver by default,
-scikit-fmm on request) on a crop of the map around the agent and the goal; the agent follows its steepest descent: it looks one step (0.25 m) ahead along the path,
-turns towards that point when the heading error exceeds half a turn, and moves forward
-otherwise. Cells and headings use `navfusion.mapping`'s frame: cell (row, col) = (y, x), cell
-centres at integers, heading CCW from the +col axis towards the +row axis.
+scikit-fmm on request) on a crop of the map around the agent and the goal; the agent follows
+its steepest descent: it looks one step (0.25 m) ahead along the path, turns towards that point
+when the heading error exceeds half a turn, and moves forward otherwise. Cells and headings
+use `navfusion.mapping`'s frame: cell (row, col) = (y, x), cell centres at integers, heading
+CCW from the +col axis towards the +row axis.
 
 Replanning rule. An FMM solve on a 240^2 crop costs ~10 ms, far more than the rest of a step,
 so the field is kept while it stays valid and is recomputed only when
