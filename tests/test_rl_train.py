@@ -10,6 +10,7 @@ import sys
 import time
 import warnings
 
+import numpy as np
 import pytest
 import torch
 
@@ -86,11 +87,22 @@ def test_corrupt_checkpoints_raise_clear_errors(trained, tmp_path):
     good = (out / "checkpoint.pt").read_bytes()
     truncated = tmp_path / "truncated.pt"
     truncated.write_bytes(good[: len(good) // 2])
-    garbage = tmp_path / "garbage.pt"
-    garbage.write_bytes(os.urandom(4096))
+    rng = np.random.default_rng(0)
+    garbage = []
+    for i in range(50):  # random bytes once reached the legacy unpickler's IndexError
+        g = tmp_path / f"garbage{i}.pt"
+        g.write_bytes(rng.bytes(4096))
+        garbage.append(g)
+    flipped = bytearray(good)  # a valid zip whose stored records are damaged
+    flipped[len(good) // 4: len(good) // 4 + 256] = rng.bytes(256)
+    damaged = tmp_path / "damaged.pt"
+    damaged.write_bytes(bytes(flipped))
     foreign = tmp_path / "foreign.pt"
     torch.save({"weights": torch.zeros(3)}, foreign)
-    for path in (truncated, garbage):
+    for path in garbage:
+        with pytest.raises(ValueError, match="not a readable navfusion checkpoint"):
+            load_checkpoint(path)
+    for path in (truncated, damaged, garbage[0]):
         with pytest.raises(ValueError, match="not a readable navfusion checkpoint"):
             load_checkpoint(path)
         with pytest.raises(ValueError, match=str(path.name)):

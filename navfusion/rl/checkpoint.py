@@ -17,10 +17,8 @@ previous checkpoint intact.
 """
 from __future__ import annotations
 
-import io
 import os
 from pathlib import Path
-import pickle
 import random
 import zipfile
 
@@ -72,10 +70,19 @@ def load_checkpoint(path: str | os.PathLike, map_location: str | torch.device = 
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"no checkpoint at {path}")
+    if not zipfile.is_zipfile(path):
+        # `save_checkpoint` writes torch's zip format; anything else (a truncated file has lost
+        # its central directory) would go to the legacy unpickler, which fails on random bytes
+        # with arbitrary exception types.
+        raise ValueError(f"{path}: not a readable navfusion checkpoint (not a zip archive: "
+                         f"truncated, corrupt or written by something else)")
     try:
+        with zipfile.ZipFile(path) as archive:  # torch.load does not check the records' CRCs
+            bad = archive.testzip()
+        if bad is not None:
+            raise ValueError(f"record {bad} fails its CRC check")
         state = torch.load(path, map_location=map_location, weights_only=True)
-    except (RuntimeError, EOFError, pickle.UnpicklingError, zipfile.BadZipFile, io.UnsupportedOperation,
-            OSError, ValueError, KeyError, AttributeError) as e:
+    except Exception as e:  # any failure to parse means the file is unreadable
         raise ValueError(f"{path}: not a readable navfusion checkpoint ({type(e).__name__}: "
                          f"{str(e).splitlines()[0] if str(e) else ''})") from None
     if not isinstance(state, dict) or state.get("format") != FORMAT:
