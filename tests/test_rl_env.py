@@ -195,6 +195,9 @@ def test_pointnet_ignores_padding_and_order():
     assert f.shape == (2, 32)
     assert torch.allclose(net(padded), f) and torch.allclose(net(shuffled), f)
     assert torch.equal(net(torch.zeros(1, 8, 10)), torch.zeros(1, 32))  # an empty map
+    padded.requires_grad_(True)
+    net(padded).sum().backward()  # no gradient reaches the padding rows
+    assert torch.equal(padded.grad[:, 50:], torch.zeros(2, 30, 10)) and padded.grad[:, :50].abs().sum() > 0
     with pytest.raises(ValueError, match="points must be"):
         net(torch.randn(2, 5, 9))
 
