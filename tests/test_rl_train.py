@@ -21,8 +21,9 @@ from navfusion._conf import conf_dir  # noqa: E402
 from navfusion.rl.checkpoint import load_checkpoint, save_checkpoint  # noqa: E402
 from navfusion.rl.env import make_env, run_episodes  # noqa: E402
 from navfusion.rl.learned import make_learned_agent  # noqa: E402
-from navfusion.rl.networks import ModelConfig, make_heads, make_policy  # noqa: E402
-from navfusion.rl.train import make_collector, train  # noqa: E402
+from navfusion.rl.networks import ModelConfig, make_heads, make_policy, value_layer  # noqa: E402
+from navfusion.rl.env import HEADS  # noqa: E402
+from navfusion.rl.train import drop_hidden, make_collector, make_losses, train  # noqa: E402
 
 TINY = ["collector=direct", "env.num_worlds=2", "env.map_size=60", "env.world.width=64", "env.world.height=48",
         "env.world.category_set=gibson6", "env.world.max_steps=40", "env.world.episodes_per_house=3",
@@ -174,6 +175,47 @@ def test_same_seed_gives_the_same_first_batch():
     for key in ("points", "map", ("explore", "action"), ("identify", "action"), ("next", "explore", "reward")):
         assert torch.equal(a[key], b[key]), key
     assert not torch.equal(a["points"], c["points"])
+
+
+def test_shared_trunk_losses_equal_the_full_critic_losses():
+    # make_losses runs each head's trunk once per minibatch (the critic reads the actor's
+    # hidden): the same loss terms and gradients as the full critic running the trunk again.
+    torch.manual_seed(0)
+    heads = make_heads(6, 4, 10, ModelConfig(32, 32))
+    col = make_collector({"backend": "direct", "num_collectors": 1, "decisions_per_batch": 8,
+                          "policy_device": "cpu"}, ENV_CFG, make_policy(heads))
+    try:
+        data = next(iter(col))
+    finally:
+        col.shutdown()
+    ppo = compose_cfg().ppo
+    grads = {}
+    for shared in (True, False):
+        advantages, losses = make_losses(heads, ppo, "cpu", shared_trunk=shared)
+        batch = data.clone()
+        with torch.no_grad():
+            for h in HEADS:
+                advantages[h](batch)
+        batch = drop_hidden(batch).reshape(-1)
+        heads.zero_grad()
+        total, terms = 0.0, {}
+        for h in HEADS:
+            out = losses[h](batch)
+            terms[h] = {k: out[k].detach().clone() for k in ("loss_objective", "loss_critic", "loss_entropy")}
+            total = total + out["loss_objective"] + out["loss_critic"] + out["loss_entropy"]
+        total.backward()
+        grads[shared] = ({n: p.grad.clone() for n, p in heads.named_parameters()}, terms)
+    (g1, t1), (g0, t0) = grads[True], grads[False]
+    for h in HEADS:
+        for k in t1[h]:
+            torch.testing.assert_close(t1[h][k], t0[h][k], rtol=1e-5, atol=1e-6)
+    assert g1.keys() == g0.keys()
+    for n in g1:
+        torch.testing.assert_close(g1[n], g0[n], rtol=1e-4, atol=1e-6, msg=n)
+    assert any(g.abs().sum() > 0 for n, g in g1.items() if ".points." in n)  # the value loss reaches the trunks
+    # Without the actor's fresh hidden the value layer cannot run: no stale feature is read.
+    with pytest.raises(KeyError):
+        value_layer(heads, "explore")(drop_hidden(data).reshape(-1)[:2])
 
 
 def test_process_backend_sync_and_async_batch_layouts():

@@ -16,7 +16,7 @@ PPO losses stay independent.
 
 TensorDict keys: a head's trunk writes (head, "hidden"); its actor reads it into
 (head, "logits") and samples (head, "action") with log-prob (head, "action_log_prob"); its
-critic writes (head, "state_value") (B, 1).
+critic writes (head, "state_value") (B, 1); `value_layer` is the critic without its trunk.
 """
 from __future__ import annotations
 
@@ -70,9 +70,14 @@ class PointNet(nn.Module):
         # finite and >= 0 after the ReLU, so multiplying by the mask zeroes exactly the padding
         # rows (the same values as masked_fill, ~3x faster on a CPU) and 0 never wins the max.
         valid = (points != 0).any(-1, keepdim=True)
-        # amax, not max(dim).values: the same values without the indices, ~30x faster on a
-        # CPU for (1, 4096, 256) (7 ms of a 15 ms forward otherwise).
-        return (feat * valid).amax(dim=-2)
+        feat = feat * valid
+        if torch.is_grad_enabled() and feat.requires_grad:
+            # max(dim).values routes each gradient to one point; amax's backward (a tie mask
+            # over the whole tensor) is ~3x slower on a CPU for (32, 1024, 256).
+            return feat.max(dim=-2).values
+        # No gradient (collection, evaluation): amax, the same values without the indices,
+        # ~25x faster on a CPU for (1, 4096, 256) (7 ms of a 15 ms forward otherwise).
+        return feat.amax(dim=-2)
 
 
 class MapEncoder(nn.Module):
@@ -174,6 +179,12 @@ def make_heads(num_categories: int, num_explore_actions: int, num_identify_actio
         "identify": _head("identify", IdentificationTrunk(num_categories, config), ["points", "extra", "target"],
                           config.hidden, num_identify_actions),
     })
+
+
+def value_layer(heads: nn.ModuleDict, head: str) -> TensorDictModule:
+    """The last module of heads[head]["critic"]: (head, "hidden") -> (head, "state_value"),
+    without the trunk (for a loss that has just run the actor, which writes the hidden)."""
+    return heads[head]["critic"].module[-1]
 
 
 def make_policy(heads: nn.ModuleDict) -> TensorDictSequential:

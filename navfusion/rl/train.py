@@ -44,7 +44,7 @@ with warnings.catch_warnings():
 
 from navfusion.rl.checkpoint import load_checkpoint, save_checkpoint, set_rng_state  # noqa: E402
 from navfusion.rl.env import EPISODE_METRICS, HEADS, make_env, run_episodes  # noqa: E402
-from navfusion.rl.networks import ModelConfig, make_heads, make_policy  # noqa: E402
+from navfusion.rl.networks import ModelConfig, make_heads, make_policy, value_layer  # noqa: E402
 
 # Keys of the config that define a run: a resumed run must match them.
 RUN_KEYS = ("env", "model", "ppo", "seed")
@@ -52,6 +52,35 @@ CSV_COLUMNS = ("iteration", "frames", "decisions", "episodes", "wall_s", "frames
                "success_recent", "spl_recent", "reward_explore", "reward_identify", "loss_explore",
                "loss_identify", "entropy_explore", "entropy_identify", "eval_success", "eval_spl",
                "eval_soft_spl", "eval_dts")
+
+
+def make_losses(heads, ppo, device, shared_trunk: bool = True) -> tuple[dict, dict]:
+    """Per head h: GAE (with the full critic, once per batch) and ClipPPOLoss on the nested
+    keys (h, ...). With shared_trunk the loss's critic is `value_layer`, the value layer
+    alone: it reads the (h, "hidden") that the actor's forward has just written into the
+    same minibatch (ClipPPOLoss runs the actor before the critic), so each head's trunk runs
+    once per minibatch instead of twice, with the same losses and gradients (test_rl_train
+    checks both against shared_trunk=False). Minibatches must not carry a collected hidden
+    (`drop_hidden`), so that a stale one can never be read: the critic then fails loudly."""
+    advantages, losses = {}, {}
+    for h in HEADS:
+        keys = dict(value=(h, "state_value"), reward=(h, "reward"), advantage=(h, "advantage"),
+                    value_target=(h, "value_target"))
+        advantages[h] = GAE(gamma=ppo["gamma"], lmbda=ppo["lmbda"], value_network=heads[h]["critic"],
+                            average_gae=False, device=device)
+        advantages[h].set_keys(**keys)
+        critic = value_layer(heads, h) if shared_trunk else heads[h]["critic"]
+        losses[h] = ClipPPOLoss(heads[h]["actor"], critic, clip_epsilon=ppo["clip_epsilon"],
+                                entropy_coeff=float(ppo["entropy_coeff"][h]), critic_coeff=ppo["critic_coeff"],
+                                loss_critic_type=ppo["loss_critic_type"],
+                                normalize_advantage=ppo["normalize_advantage"])
+        losses[h].set_keys(action=(h, "action"), sample_log_prob=(h, "action_log_prob"), **keys)
+    return advantages, losses
+
+
+def drop_hidden(data):
+    """data without the heads' hidden features (computed at collection or by GAE)."""
+    return data.exclude(*[(h, "hidden") for h in HEADS])
 
 
 def train(cfg) -> dict:
@@ -90,18 +119,7 @@ def train(cfg) -> dict:
     print(f"collector ready after {time.perf_counter() - t_start:.1f} s", file=sys.stderr, flush=True)
 
     # ---------------------------------------------------------------- losses
-    advantages, losses = {}, {}
-    for h in HEADS:
-        keys = dict(value=(h, "state_value"), reward=(h, "reward"), advantage=(h, "advantage"),
-                    value_target=(h, "value_target"))
-        advantages[h] = GAE(gamma=ppo["gamma"], lmbda=ppo["lmbda"], value_network=heads[h]["critic"],
-                            average_gae=False, device=device)
-        advantages[h].set_keys(**keys)
-        losses[h] = ClipPPOLoss(heads[h]["actor"], heads[h]["critic"], clip_epsilon=ppo["clip_epsilon"],
-                                entropy_coeff=float(ppo["entropy_coeff"][h]), critic_coeff=ppo["critic_coeff"],
-                                loss_critic_type=ppo["loss_critic_type"],
-                                normalize_advantage=ppo["normalize_advantage"])
-        losses[h].set_keys(action=(h, "action"), sample_log_prob=(h, "action_log_prob"), **keys)
+    advantages, losses = make_losses(heads, ppo, device)
     optimizer = torch.optim.Adam(heads.parameters(), lr=ppo["lr"], eps=ppo["eps"])
     batch = int(cfg["collector"]["decisions_per_batch"])
     buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(batch, device=device),
@@ -144,7 +162,7 @@ def train(cfg) -> dict:
             for h in HEADS:
                 advantages[h](data)
         buffer.empty()
-        buffer.extend(data.reshape(-1))
+        buffer.extend(drop_hidden(data).reshape(-1))  # see make_losses
         sums = {f"{k}_{h}": 0.0 for h in HEADS for k in ("loss", "entropy")}
         steps = 0
         for _ in range(int(ppo["epochs"])):
