@@ -58,10 +58,11 @@ target_include_directories(_fmm PRIVATE csrc)
 target_compile_options(_fmm PRIVATE ${nf_opt} -Wall -Wextra)
 install(TARGETS _fmm LIBRARY DESTINATION navfusion)
 
-# The 2D semantic map's view-fan fill (navfusion.mapping.fill_fan).
-pybind11_add_module(_mapping MODULE csrc/fan_fill.cpp csrc/mapping_bindings.cpp)
+# The 2D semantic map's kernels: the view-fan fill and one frame's update (navfusion.mapping).
+pybind11_add_module(_mapping MODULE csrc/fan_fill.cpp csrc/map_update.cpp csrc/mapping_bindings.cpp)
 target_include_directories(_mapping PRIVATE csrc)
-target_compile_options(_mapping PRIVATE ${nf_opt} -Wall -Wextra)
+# -ffp-contract=off: the map update computes in numpy's float operations, bit for bit.
+target_compile_options(_mapping PRIVATE ${nf_opt} -Wall -Wextra -ffp-contract=off)
 install(TARGETS _mapping LIBRARY DESTINATION navfusion)
 if(NAVFUSION_SANITIZE)
   foreach(t _render _fmm _mapping)

@@ -6,6 +6,7 @@
 #include <stdexcept>
 
 #include "fan_fill.hpp"
+#include "map_update.hpp"
 
 namespace py = pybind11;
 
@@ -27,4 +28,75 @@ PYBIND11_MODULE(_mapping, m) {
       },
       py::arg("mask"), py::arg("apex_r"), py::arg("apex_c"), py::arg("directions"), py::arg("ranges"),
       "Set to 1 the cells of `mask` inside the view fan (see navfusion.mapping.fill_fan)");
+  m.def(
+      "update_map",
+      [](const py::array_t<float, py::array::c_style>& depth, const py::object& semantic,
+         const py::array_t<float, py::array::c_style>& u, const py::array_t<float, py::array::c_style>& v,
+         const py::array_t<double, py::array::c_style>& T, const py::array_t<double, py::array::c_style>& directions,
+         double agent_x, double agent_y, py::array_t<float, py::array::c_style> full,
+         py::array_t<bool, py::array::c_style> traversable, py::array_t<float, py::array::c_style> category_max,
+         double cell_size, double max_depth, double obstacle_lo, double obstacle_hi, double camera_height,
+         double category_min_prob, const py::array_t<int64_t, py::array::c_style>& inflation,
+         const py::array_t<int64_t, py::array::c_style>& footprint, int footprint_radius) {
+        // Shapes are the caller's (navfusion.mapping) to get right; these checks only keep a
+        // wrong call from reading or writing out of bounds.
+        const int h = int(depth.shape(0)), w = int(depth.ndim() == 2 ? depth.shape(1) : 0);
+        if (depth.ndim() != 2 || u.size() != w || v.size() != h || T.size() != 16 || directions.size() != 2 * w)
+          throw std::invalid_argument("update_map: inconsistent frame arrays");
+        if (full.ndim() != 3 || full.shape(1) != full.shape(2) || traversable.ndim() != 2 ||
+            traversable.shape(0) != full.shape(1) || traversable.shape(1) != full.shape(2) ||
+            category_max.size() != full.shape(0) - 2 || inflation.ndim() != 2 || inflation.shape(1) != 2 ||
+            footprint.ndim() != 2 || footprint.shape(1) != 2)
+          throw std::invalid_argument("update_map: inconsistent map arrays");
+        if (!full.writeable() || !traversable.writeable() || !category_max.writeable())
+          throw std::invalid_argument("update_map: the map arrays must be writeable");
+        navfusion::MapFrame f;
+        f.depth = depth.data();
+        f.h = h;
+        f.w = w;
+        py::array_t<float> sem;  // a view of the caller's array (kept alive here)
+        if (!semantic.is_none()) {
+          if (!py::isinstance<py::array_t<float>>(semantic))
+            throw std::invalid_argument("update_map: semantic must be a float32 array");
+          sem = py::reinterpret_borrow<py::array_t<float>>(semantic);  // any strides
+          if (sem.ndim() != 3 || sem.shape(0) != h ||
+              sem.shape(1) != w || sem.shape(2) != full.shape(0) - 1)
+            throw std::invalid_argument("update_map: semantic must be a float32 (h, w, M + 1) array");
+          f.semantic = sem.data();
+          f.sem_stride_row = sem.strides(0) / int64_t(sizeof(float));
+          f.sem_stride_col = sem.strides(1) / int64_t(sizeof(float));
+          f.sem_stride_ch = sem.strides(2) / int64_t(sizeof(float));
+        }
+        f.u = u.data();
+        f.v = v.data();
+        f.T = T.data();
+        f.directions = directions.data();
+        f.agent_x = agent_x;
+        f.agent_y = agent_y;
+        navfusion::MapParams p;
+        p.cell_size = cell_size;
+        p.max_depth = max_depth;
+        p.obstacle_lo = obstacle_lo;
+        p.obstacle_hi = obstacle_hi;
+        p.camera_height = camera_height;
+        p.category_min_prob = category_min_prob;
+        p.inflation = inflation.data();
+        p.num_inflation = int(inflation.shape(0));
+        p.footprint = footprint.data();
+        p.num_footprint = int(footprint.shape(0));
+        p.footprint_radius = footprint_radius;
+        navfusion::MapArrays a;
+        a.full = full.mutable_data();
+        a.traversable = reinterpret_cast<uint8_t*>(traversable.mutable_data());
+        a.category_max = category_max.mutable_data();
+        a.n = int(full.shape(1));
+        a.num_categories = int(full.shape(0)) - 2;
+        navfusion::MapUpdateResult r;
+        {
+          py::gil_scoped_release release;
+          r = navfusion::update_map(f, p, a);
+        }
+        return py::make_tuple(r.touched, r.new_explored, r.new_obstacles, r.num_points, r.r0, r.r1, r.c0, r.c1);
+      },
+      "One frame's 2D map update (see navfusion.mapping.SemanticMap2D.update)");
 }

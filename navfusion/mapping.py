@@ -153,6 +153,8 @@ class SemanticMap2D:
         self._inflation = disk_offsets(config.inflation_m / config.cell_size_m)
         self._footprint = disk_offsets(config.agent_radius_m / config.cell_size_m)
         self._foot_r = int(np.abs(self._footprint).max())
+        self._inflation64 = np.ascontiguousarray(self._inflation, dtype=np.int64)
+        self._footprint64 = np.ascontiguousarray(self._footprint, dtype=np.int64)
         self._geometry: dict[tuple[int, int], _ViewGeometry] = {}
         self.reset()
 
@@ -289,26 +291,31 @@ class SemanticMap2D:
         Every `pixel_stride`-th pixel in both directions is used.
         """
         cfg = self.config
-        depth = _check_image(depth, "depth", 2)
-        H, W = depth.shape
+        d, semantic, T, pose, geo = self._check_frame(depth, semantic, camera_to_world, agent_pose)
+        k, s = cfg.pixel_stride, cfg.cell_size_m
         if semantic is not None:
-            semantic = _check_image(semantic, "semantic", 3)
-            if semantic.shape != (H, W, cfg.num_categories + 1):
-                raise ValueError(f"semantic must have shape {(H, W, cfg.num_categories + 1)} "
-                                 f"(H, W, M + 1), got {semantic.shape}")
-        T = np.asarray(camera_to_world, dtype=np.float64)
-        if T.shape != (4, 4) or not np.all(np.isfinite(T)):
-            raise ValueError(f"camera_to_world must be a finite (4, 4) matrix, got shape {T.shape}")
-        pose = np.asarray(agent_pose, dtype=np.float64)
-        if pose.shape != (3,) or not np.all(np.isfinite(pose)):
-            raise ValueError(f"agent_pose must be finite (x, y, heading), got {agent_pose!r}")
+            semantic = semantic[::k, ::k]
+            if semantic.dtype != np.float32:
+                semantic = semantic.astype(np.float32)  # read as float32, like the depth
+        lo, hi = cfg.obstacle_height_m
+        touched, new_explored, new_obstacles, num_points, r0, r1, c0, c1 = _mapping.update_map(
+            d, semantic, geo.u, geo.v, T, self._directions(geo, T), float(pose[0]), float(pose[1]),
+            self._full, self._traversable, self._category_max, s, cfg.max_depth_m, lo, hi,
+            cfg.camera_height_m, cfg.category_min_prob, self._inflation64, self._footprint64, self._foot_r)
+        if not touched:  # the whole view lies outside the map
+            return MapUpdate(0.0, 0, num_points)
+        self._explored_cells += new_explored
+        self._grow_bounds(r0, r1, c0, c1)
+        return MapUpdate(new_explored * s * s, new_obstacles, num_points)
 
-        geo = self._view_geometry(H, W)
+    def update_numpy(self, depth: np.ndarray, semantic: np.ndarray | None, camera_to_world: np.ndarray,
+                     agent_pose) -> MapUpdate:
+        """`update` in numpy: the reference the C++ update (`navfusion._mapping.update_map`) is
+        tested against, bit for bit. ~5x slower. Unlike `update`, a bad semantic value is
+        found only after the explored and obstacle channels have changed."""
+        cfg = self.config
+        d, semantic, T, pose, geo = self._check_frame(depth, semantic, camera_to_world, agent_pose)
         k, s, n = cfg.pixel_stride, cfg.cell_size_m, self._n
-        d = np.ascontiguousarray(depth[::k, ::k], dtype=np.float32)  # (h, w)
-        lowest = d.min()
-        if not lowest >= 0:  # also catches NaN
-            raise ValueError(f"depth must be >= 0 and not NaN, got minimum {lowest}")
         max_depth = np.float32(cfg.max_depth_m)
         hit = (d > 0) & (d < max_depth)
         ranged = np.minimum(d, max_depth)  # invalid pixels stay 0, so they reach nowhere
@@ -334,8 +341,7 @@ class SemanticMap2D:
         fr = dy * inv_s + np.float32(cam_r + 0.5)
         fc = dx * inv_s + np.float32(cam_c + 0.5)
         inside = hit & (fr >= 0) & (fr < n) & (fc >= 0) & (fc < n)
-        bearing = geo.column_rays @ T[:3, :3].T[:, :2]  # (w, 2) world xy of each column's ray
-        directions = bearing[:, ::-1] / np.maximum(np.hypot(bearing[:, :1], bearing[:, 1:]), 1e-12)
+        directions = self._directions(geo, T)
         fan = np.array([cam_r, cam_c]) + free_range[:, None] * directions  # (w, 2) (row, col)
         # The fan covers the points in front of each column's free range; the others (the
         # obstacles themselves, anything seen beyond or above them) are marked one by one.
@@ -379,6 +385,36 @@ class SemanticMap2D:
         return MapUpdate(new_explored * s * s, new_obstacles, num_points)
 
     # ---------------------------------------------------------------- helpers
+    def _check_frame(self, depth, semantic, camera_to_world, agent_pose):
+        """The checked frame of `update`: the used pixels' depth (h, w) float32, the semantic
+        image (H, W, M + 1) or None, T (4, 4) float64, the pose (3,) float64, the geometry."""
+        cfg = self.config
+        depth = _check_image(depth, "depth", 2)
+        H, W = depth.shape
+        if semantic is not None:
+            semantic = _check_image(semantic, "semantic", 3)
+            if semantic.shape != (H, W, cfg.num_categories + 1):
+                raise ValueError(f"semantic must have shape {(H, W, cfg.num_categories + 1)} "
+                                 f"(H, W, M + 1), got {semantic.shape}")
+        T = np.asarray(camera_to_world, dtype=np.float64)
+        if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+            raise ValueError(f"camera_to_world must be a finite (4, 4) matrix, got shape {T.shape}")
+        pose = np.asarray(agent_pose, dtype=np.float64)
+        if pose.shape != (3,) or not np.all(np.isfinite(pose)):
+            raise ValueError(f"agent_pose must be finite (x, y, heading), got {agent_pose!r}")
+        k = cfg.pixel_stride
+        d = np.ascontiguousarray(depth[::k, ::k], dtype=np.float32)  # (h, w)
+        lowest = d.min()
+        if not lowest >= 0:  # also catches NaN
+            raise ValueError(f"depth must be >= 0 and not NaN, got minimum {lowest}")
+        return d, semantic, np.ascontiguousarray(T), pose, self._view_geometry(H, W)
+
+    @staticmethod
+    def _directions(geo: _ViewGeometry, T: np.ndarray) -> np.ndarray:
+        """(w, 2) float64 unit (row, col) direction of each used column's ray in the map."""
+        bearing = geo.column_rays @ T[:3, :3].T[:, :2]  # (w, 2) world xy of each column's ray
+        return np.ascontiguousarray(bearing[:, ::-1] / np.maximum(np.hypot(bearing[:, :1], bearing[:, 1:]), 1e-12))
+
     def _view_geometry(self, H: int, W: int) -> _ViewGeometry:
         geo = self._geometry.get((H, W))
         if geo is None:

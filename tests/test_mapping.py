@@ -373,6 +373,60 @@ def test_numpy_fan_fill_area_matches_the_polygon():
     assert np.count_nonzero(mask) == pytest.approx(area, rel=0.03)
 
 
+# ------------------------------------------------------------------ C++ update = numpy reference
+def world_frames(n=60, seed=0):
+    """Frames of a short random walk in a generated house (oracle and noisy semantics)."""
+    from navfusion.sim.world import ObjectNavWorld, WorldConfig
+
+    frames = []
+    for predictor in ("oracle", "noisy"):
+        world = ObjectNavWorld(WorldConfig(width=80, height=60, split="val", predictor=predictor))
+        rng = np.random.default_rng(seed)
+        obs = world.reset(seed=seed)
+        for _ in range(n):
+            frames.append((obs["depth"], obs["semantic"], obs["camera_pose"], obs["pose"]))
+            obs, done, _ = world.step(int(rng.choice([1, 1, 1, 2, 3])))
+            if done:
+                obs = world.reset(seed=seed + 1)
+        world.close()
+    return frames
+
+
+@pytest.mark.parametrize("kwargs", [{}, {"category_min_prob": 0.4, "pixel_stride": 1},
+                                    {"cell_size_m": 0.2, "obstacle_height_m": (0.3, 0.7)},
+                                    {"camera_height_m": 2.0, "obstacle_height_m": (0.1, 1.5), "full_size_m": 6.0}])
+def test_cpp_update_equals_the_numpy_reference(kwargs):
+    # Bit for bit: every channel, the traversability map, the counts and the bounds, on real
+    # frames (the last config: a camera above the obstacle band and a map the view leaves).
+    cfg = MapConfig(num_categories=21, **kwargs)
+    a, b = SemanticMap2D(cfg), SemanticMap2D(cfg)
+    rng = np.random.default_rng(1)
+    for i, (depth, sem, T, pose) in enumerate(world_frames()):
+        if i % 7 == 3:  # pixels with no return and invalid ones
+            depth = depth.copy()
+            depth[rng.random(depth.shape) < 0.1] = 0.0
+            depth[rng.random(depth.shape) < 0.1] = cfg.max_depth_m
+        use = None if i % 5 == 4 else sem
+        assert a.update(depth, use, T, pose) == b.update_numpy(depth, use, T, pose), i
+    assert np.array_equal(a.full, b.full) and np.array_equal(a.traversable(), b.traversable())
+    assert np.array_equal(a._category_max, b._category_max)
+    assert a.known_bounds() == b.known_bounds() and a.explored_area_m2 == b.explored_area_m2
+    assert np.count_nonzero(a.full[OBSTACLE]) > 0 and np.count_nonzero(a.full[FIRST_CATEGORY:]) > 0
+
+
+def test_bad_semantics_leave_the_map_unchanged(smap):
+    T = camera_to_world(0, 0, 0, CH)
+    smap.update(wall_depth(2.0), background(), T, (0, 0, 0))
+    before = (smap.full.copy(), smap.traversable().copy(), smap.known_bounds(), smap.explored_area_m2)
+    sem = background()
+    sem[..., M] = 0.2
+    sem[..., 0] = 1.5
+    with pytest.raises(ValueError, match="probabilities"):
+        smap.update(wall_depth(1.0), sem, camera_to_world(0.3, 0, 0.5, CH), (0.3, 0, 0.5))
+    after = (smap.full, smap.traversable(), smap.known_bounds(), smap.explored_area_m2)
+    assert np.array_equal(before[0], after[0]) and np.array_equal(before[1], after[1]) and before[2:] == after[2:]
+
+
 # ------------------------------------------------------------------ validation
 def test_bad_inputs_raise(smap):
     T = camera_to_world(0, 0, 0, CH)
