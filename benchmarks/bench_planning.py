@@ -5,8 +5,9 @@
 
 Groups:
   map-update  one SemanticMap2D.update at 160 x 120 (pixel stride 2, 21 categories) on frames
-              rendered by ObjectNavWorld with oracle semantics, with and without semantics;
-              target well under 0.5 ms
+              rendered by ObjectNavWorld with oracle semantics, with and without semantics:
+              the C++ update (`navfusion._mapping.update_map`) and its numpy reference
+              (`update_numpy`, the peer, bit for bit the same map); target well under 0.5 ms
   planner     one FMMPlanner.act inside a closed loop (world -> map -> corner goals of the
               local window every 25 steps, or the target's cells once seen -> planner ->
               world), with the replanning rule and with a fresh FMM every step (the release);
@@ -108,15 +109,17 @@ def frames():
     return record_frames()
 
 
+@pytest.mark.parametrize("impl", ["cpp", "numpy"])
 @pytest.mark.parametrize("semantics", [True, False], ids=["depth+semantic", "depth"])
 @pytest.mark.benchmark(group="map-update")
-def test_map_update(benchmark, frames, semantics):
+def test_map_update(benchmark, frames, semantics, impl):
     smap = SemanticMap2D(MapConfig(num_categories=21))
+    step = smap.update if impl == "cpp" else smap.update_numpy
     cycle = iter(range(10 ** 9))
 
     def update():
         depth, semantic, camera_pose, pose = frames[next(cycle) % len(frames)]
-        smap.update(depth, semantic if semantics else None, camera_pose, pose)
+        step(depth, semantic if semantics else None, camera_pose, pose)
 
     benchmark.pedantic(update, rounds=3 * len(frames), iterations=1, warmup_rounds=5)
     benchmark.extra_info["us_per_update"] = benchmark.stats.stats.mean * 1e6
