@@ -11,6 +11,9 @@
 #            with asynchronous collection (collector.sync=false, ASYNC_DPB decisions per worker
 #            batch), the bare agent on 1 and 16 processes, then SYNC_S seconds (0: skip) with
 #            synchronous collection; metrics_async.csv and metrics_sync.csv land in $OUT.
+#   PHASE=4  where the workers' policy should run: collection at paper sizes (4,096 points,
+#            240^2 map, 2 worlds per worker) on NC workers (default 15) with the policy on the
+#            CPU and then on CUDA (collect_cpu.txt, collect_cuda.txt; POLICY_S seconds each).
 # Results land in $OUT (the device tool's output folder).
 # Before (on the development machine; .device/ is not in git): the cp312 wheels, ~20 MB,
 #   python3.12 -m pip wheel --no-deps -w .device/wheels .            # navfusion, from this tree
@@ -38,7 +41,12 @@ train() {  # $1: seconds
   cp /tmp/train/metrics.csv $OUT/metrics.csv 2>/dev/null
 }
 
-if [ "${PHASE:-1}" = 3 ]; then
+if [ "${PHASE:-1}" = 4 ]; then
+  for dev in cpu cuda; do
+    timeout ${POLICY_S:-200} python $REPO/benchmarks/bench_collect.py --scaling ${NC:-15} --frames 3000 --points 4096 \
+      --map-size 240 --worlds 2 --policy-device $dev 2>&1 | grep -vE "Warning|warn\(" | tail -3 | tee $OUT/collect_$dev.txt
+  done
+elif [ "${PHASE:-1}" = 3 ]; then
   # Most wanted first: a call cut short by the device's time still returns what is in $OUT.
   timeout ${SCALING_S:-200} python $REPO/benchmarks/bench_collect.py --scaling ${SCALING:-1,16} --frames 2400 2>&1 \
     | grep -vE "Warning|warn\(" | tail -4 | tee $OUT/collect_scaling.txt
