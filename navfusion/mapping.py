@@ -288,7 +288,9 @@ class SemanticMap2D:
             `camera_to_world(x, y, heading, camera_height_m)`.
         agent_pose: (x, y, heading) in the episode frame (metres, radians); its disc is marked
             explored, since the agent stands there.
-        Every `pixel_stride`-th pixel in both directions is used.
+        Every `pixel_stride`-th pixel in both directions is used; depth and semantics are read
+        as float32. Bad input raises before anything changes. The projection runs in C++
+        (`csrc/map_update.cpp`), bit for bit `update_numpy`.
         """
         cfg = self.config
         d, semantic, T, pose, geo = self._check_frame(depth, semantic, camera_to_world, agent_pose)
@@ -311,8 +313,9 @@ class SemanticMap2D:
     def update_numpy(self, depth: np.ndarray, semantic: np.ndarray | None, camera_to_world: np.ndarray,
                      agent_pose) -> MapUpdate:
         """`update` in numpy: the reference the C++ update (`navfusion._mapping.update_map`) is
-        tested against, bit for bit. ~5x slower. Unlike `update`, a bad semantic value is
-        found only after the explored and obstacle channels have changed."""
+        tested against, bit for bit for float32 input (2-3x slower; `bench_planning.py`).
+        Unlike `update`, a bad semantic value is found only after the explored and obstacle
+        channels have changed."""
         cfg = self.config
         d, semantic, T, pose, geo = self._check_frame(depth, semantic, camera_to_world, agent_pose)
         k, s, n = cfg.pixel_stride, cfg.cell_size_m, self._n
