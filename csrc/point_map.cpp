@@ -745,11 +745,17 @@ void PointMap::nearest_stored(const float* points, int64_t n, int32_t* best_out,
   }
 }
 
-int64_t PointMap::resolve_within_call(const float* points, int64_t n, int32_t* target, const float* target_d2) {
+int64_t PointMap::resolve_within_call(const float* points, int64_t n, int32_t* target, float* target_d2) {
   // Rows in order: row r also sees the points appended by rows before it in this call (their
   // ids follow every stored id). target[r] becomes the fuse target, or -1 for an append.
-  // Those points are few, so they live in a small hash of cells of side call_cell_ (> 2 merge
-  // radii: the merge ball of a row meets at most 2 cells per axis). Returns the appends.
+  // Only a row without a stored target can become an append, and such rows are few, so the
+  // search runs from the appends: every row of the call is hashed by cells of side call_cell_
+  // (> 2 merge radii: a merge ball meets at most 2 cells per axis), and each row that is
+  // still without a target when its turn comes is appended and offers itself to the later
+  // rows within the merge radius. A row's target stays the minimum of (d2, index) over the
+  // stored points and the earlier appends: the offers come in increasing index, after every
+  // stored candidate, so a strictly smaller d2 wins and a tie keeps the lower index (dist2 is
+  // symmetric bit for bit: a - b = -(b - a)). Returns the appends.
   const int32_t first_new = static_cast<int32_t>(size());
   const double re = cfg_.merge_radius + 1e-6;
   const double inv = 1.0 / call_cell_;
@@ -758,61 +764,49 @@ int64_t PointMap::resolve_within_call(const float* points, int64_t n, int32_t* t
     const int64_t t = static_cast<int64_t>(q);
     return t - (q < double(t));
   };
-  auto bucket = [](int64_t cx, int64_t cy, int64_t cz) {
-    uint64_t k = uint64_t(cx) * 0x9e3779b97f4a7c15ULL ^ uint64_t(cy) * 0xc2b2ae3d27d4eb4fULL ^
-                 uint64_t(cz) * 0x165667b19e3779f9ULL;
+  constexpr uint64_t KX = 0x9e3779b97f4a7c15ULL, KY = 0xc2b2ae3d27d4eb4fULL, KZ = 0x165667b19e3779f9ULL;
+  auto bucket = [](uint64_t hx, uint64_t hy, uint64_t hz) {
+    uint64_t k = hx ^ hy ^ hz;
     k ^= k >> 29;
     return int(k & (kCallBuckets - 1));
   };
-  for (int bkt : call_touched_) call_head_[bkt] = -1;  // left over only if a call threw
-  call_touched_.clear();
-  call_next_.clear();
-  call_xyz_.clear();
+  // Rows pushed in increasing order: every chain runs from the highest row down, so the walk
+  // of an offer stops at the first row that is not later than the offering one. Each row's
+  // bucket is kept, to reset the heads to -1 at the end without a branch per row.
+  call_next_.resize(size_t(n));
+  call_bucket_.resize(size_t(n));
+  for (int64_t r = 0; r < n; ++r) {
+    const float* p = points + r * 3;
+    const int bkt = bucket(uint64_t(cell(p[0])) * KX, uint64_t(cell(p[1])) * KY, uint64_t(cell(p[2])) * KZ);
+    call_bucket_[size_t(r)] = bkt;
+    call_next_[size_t(r)] = call_head_[bkt];
+    call_head_[bkt] = int32_t(r);
+  }
+  const int32_t* next = call_next_.data();
   int32_t added = 0;
   for (int64_t r = 0; r < n; ++r) {
+    if (target[r] >= 0) continue;
+    const int32_t j = first_new + added++;
     const float px = points[r * 3], py = points[r * 3 + 1], pz = points[r * 3 + 2];
-    int32_t best = target[r];
-    float best_d2 = target_d2[r];
-    if (added > 0) {
-      // The ball meets cells x0..x1 with x1 <= x0 + 1 per axis: always the 8 cells x0, x0 + 1
-      // (an extra cell is harmless, distances are exact), so the loops have fixed counts (1 or
-      // 2 cells per axis would be unpredictable); the bucket hashes are built from per-axis
-      // products.
-      const int64_t x0 = cell(px - re), y0 = cell(py - re), z0 = cell(pz - re);
-      // (c + 1) * K = c * K + K (mod 2^64): one multiply per axis.
-      constexpr uint64_t KX = 0x9e3779b97f4a7c15ULL, KY = 0xc2b2ae3d27d4eb4fULL, KZ = 0x165667b19e3779f9ULL;
-      const uint64_t ax = uint64_t(x0) * KX, ay = uint64_t(y0) * KY, az = uint64_t(z0) * KZ;
-      const uint64_t hx[2] = {ax, ax + KX}, hy[2] = {ay, ay + KY}, hz[2] = {az, az + KZ};
-      int32_t heads[8];
+    // Always the 8 cells x0, x0 + 1 per axis (an extra cell is harmless, distances are exact),
+    // with bucket hashes from per-axis products: (c + 1) * K = c * K + K (mod 2^64).
+    const uint64_t ax = uint64_t(cell(px - re)) * KX, ay = uint64_t(cell(py - re)) * KY,
+                   az = uint64_t(cell(pz - re)) * KZ;
+    const uint64_t hx[2] = {ax, ax + KX}, hy[2] = {ay, ay + KY}, hz[2] = {az, az + KZ};
+    int32_t heads[8];
 #pragma GCC unroll 8
-      for (int m = 0; m < 8; ++m) {
-        uint64_t k = hx[m >> 2] ^ hy[(m >> 1) & 1] ^ hz[m & 1];
-        k ^= k >> 29;
-        heads[m] = call_head_[int(k & (kCallBuckets - 1))];
-      }
-      for (int m = 0; m < 8; ++m)
-        for (int32_t e = heads[m]; e >= 0; e = call_next_[e]) {
-          const float* q = &call_xyz_[size_t(e) * 3];
-          const float d2 = dist2(px, py, pz, q[0], q[1], q[2]);
-          const int32_t j = first_new + e;
-          if (d2 < best_d2 || (d2 == best_d2 && best >= 0 && j < best)) {
-            best_d2 = d2;
-            best = j;
-          }
+    for (int m = 0; m < 8; ++m) heads[m] = call_head_[bucket(hx[m >> 2], hy[(m >> 1) & 1], hz[m & 1])];
+    for (int m = 0; m < 8; ++m)
+      for (int32_t e = heads[m]; e > r; e = next[e]) {
+        const float* q = points + size_t(e) * 3;
+        const float d2 = dist2(px, py, pz, q[0], q[1], q[2]);
+        if (d2 < target_d2[e]) {
+          target_d2[e] = d2;
+          target[e] = j;
         }
-    }
-    target[r] = best;
-    if (best >= 0) continue;
-    const int bkt = bucket(cell(px), cell(py), cell(pz));
-    if (call_head_[bkt] < 0) call_touched_.push_back(bkt);
-    call_next_.push_back(call_head_[bkt]);
-    call_head_[bkt] = added++;
-    call_xyz_.push_back(px);
-    call_xyz_.push_back(py);
-    call_xyz_.push_back(pz);
+      }
   }
-  for (int bkt : call_touched_) call_head_[bkt] = -1;
-  call_touched_.clear();
+  for (int bkt : call_bucket_) call_head_[bkt] = -1;
   return added;
 }
 
@@ -1188,8 +1182,8 @@ size_t PointMap::nbytes() const {
   // Scratch buffers that persist between calls count too (the refresh's stale list and
   // changed map are O(P)).
   const size_t scratch = (stale_.capacity() + target_.capacity() + call_head_.capacity() +
-                          call_next_.capacity() + call_touched_.capacity()) * sizeof(int32_t) +
-                         (target_d2_.capacity() + inv_sum_.capacity() + row_.capacity() + call_xyz_.capacity()) * sizeof(float) +
+                          call_next_.capacity() + call_bucket_.capacity()) * sizeof(int32_t) +
+                         (target_d2_.capacity() + inv_sum_.capacity() + row_.capacity()) * sizeof(float) +
                          changed_.capacity() + cand_.capacity() * sizeof(Candidate);
   return xyz_.nbytes() + probs_.nbytes() + qlogp_.nbytes() + links_.nbytes() +
          consistency_.nbytes() + flags_.nbytes() +

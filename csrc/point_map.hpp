@@ -23,7 +23,8 @@
 // (1) every row's nearest stored point against the map as it was before the call (rows are
 // independent there, so their memory reads overlap); (2) rows in order against the points
 // appended earlier in the same call, the only thing (1) cannot see because stored positions
-// never move; (3) fusions and appends in row order; (4) the links of the new points: a link
+// never move (searched from the few appends, which offer themselves to the later rows);
+// (3) fusions and appends in row order; (4) the links of the new points: a link
 // is the minimum of (d2, index) over its candidates, so the order of the updates is free.
 // Phases (1)-(2) change nothing, so bad input and capacity are refused before any change.
 //
@@ -120,7 +121,7 @@ class PointMap {
   void validate(const float* points, const float* probs, int64_t n, float* inv_sum = nullptr) const;
   int32_t nearest_within_merge(float px, float py, float pz) const;
   void nearest_stored(const float* points, int64_t n, int32_t* best, float* best_d2) const;
-  int64_t resolve_within_call(const float* points, int64_t n, int32_t* target, const float* best_d2);
+  int64_t resolve_within_call(const float* points, int64_t n, int32_t* target, float* target_d2);
   // Fuses input row `in` (1 / its sum: inv) into point q.
   void fuse_into(int32_t q, const float* in, float inv);
   int32_t append(float px, float py, float pz, const float* p_normalised);
@@ -155,12 +156,10 @@ class PointMap {
   std::vector<float> target_d2_;
   std::vector<float> inv_sum_;
   std::vector<float> row_;  // one normalised input row
-  // The points appended by the current integrate() call, hashed by cells of side
-  // > 2 * merge_radius (resolve_within_call): bucket heads, chain links, coordinates.
+  // The rows of the current integrate() call, hashed by cells of side > 2 * merge_radius
+  // (resolve_within_call): bucket heads (-1 between calls), chain links, each row's bucket.
   static constexpr int kCallBuckets = 4096;
-  std::vector<int32_t> call_head_, call_next_;
-  std::vector<float> call_xyz_;
-  std::vector<int32_t> call_touched_;
+  std::vector<int32_t> call_head_, call_next_, call_bucket_;
   double call_cell_;
 };
 
