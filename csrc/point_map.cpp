@@ -349,6 +349,7 @@ __attribute__((target("avx2"))) void kl_rows_avx2_t(const RowStore<float>& probs
 }
 
 bool fuse_row(float* s, const float* in, float inv, int M);  // below
+bool check_rows(const float* probs, int64_t n, int M, float vmax, float* inv_sum);  // below
 
 // Paper eq. 1 for one row: s = normalise(max(s, in * inv)) per class, with the same float
 // operations in the same order as the portable code (lane_sum's 8 lanes and its reduction
@@ -452,6 +453,51 @@ __attribute__((target("avx2"))) void scan_rows_avx2(const BlockGrid& grid, const
   }
 }
 
+// The probability rows' range check and sums (PointMap::validate) for AVX2 machines, in one
+// pass: per row its chunks of 8 classes (the tail masked: zeros pass the checks and add 0),
+// every value tested against [0, vmax] (NaN fails) and summed in lane_sum's 8 lanes and
+// reduction tree, so inv_sum is bit for bit the portable one. NCH = ceil(M / 8) at compile
+// time. Returns whether every value is in range and every sum positive.
+template <int NCH>
+__attribute__((target("avx2"))) bool check_rows_avx2_t(const float* probs, int64_t n, int M, float vmax, float* inv_sum) {
+  const int tail = M % 8;
+  alignas(32) int32_t mask_bits[8];
+  for (int l = 0; l < 8; ++l) mask_bits[l] = (tail == 0 || l < tail) ? -1 : 0;
+  const __m256i tmask = _mm256_load_si256(reinterpret_cast<const __m256i*>(mask_bits));
+  const __m256 zero = _mm256_setzero_ps(), vm = _mm256_set1_ps(vmax);
+  __m256 bad = zero;  // all ones in a lane where some value failed
+  bool all_positive = true;
+  for (int64_t r = 0; r < n; ++r) {
+    const float* p = probs + r * M;
+    // The input is usually not in cache yet: it streams in, requested 1 KB ahead.
+    __builtin_prefetch(p + 256);
+    __builtin_prefetch(p + 256 + M - 1);
+    __m256 acc = zero;
+#pragma GCC unroll 4
+    for (int c = 0; c < NCH; ++c) {
+      const __m256 v = c == NCH - 1 ? _mm256_maskload_ps(p + 8 * c, tmask) : _mm256_loadu_ps(p + 8 * c);
+      bad = _mm256_or_ps(bad, _mm256_or_ps(_mm256_cmp_ps(v, zero, _CMP_NGE_UQ), _mm256_cmp_ps(v, vm, _CMP_GT_OQ)));
+      acc = _mm256_add_ps(acc, v);
+    }
+    __m128 b = _mm_add_ps(_mm256_castps256_ps128(acc), _mm256_extractf128_ps(acc, 1));  // a0+a4, a1+a5, ...
+    b = _mm_hadd_ps(b, b);                                                                // (a0+a4)+(a1+a5), ...
+    const float sum = _mm_cvtss_f32(_mm_add_ss(b, _mm_shuffle_ps(b, b, 1)));
+    all_positive &= sum > 0.0f;
+    if (inv_sum) inv_sum[r] = 1.0f / sum;
+  }
+  return _mm256_movemask_ps(bad) == 0 && all_positive;
+}
+
+__attribute__((target("avx2"))) bool check_rows_avx2(const float* probs, int64_t n, int M, float vmax, float* inv_sum) {
+  switch ((M + 7) / 8) {
+    case 1: return check_rows_avx2_t<1>(probs, n, M, vmax, inv_sum);
+    case 2: return check_rows_avx2_t<2>(probs, n, M, vmax, inv_sum);
+    case 3: return check_rows_avx2_t<3>(probs, n, M, vmax, inv_sum);
+    case 4: return check_rows_avx2_t<4>(probs, n, M, vmax, inv_sum);
+    default: return check_rows(probs, n, M, vmax, inv_sum);  // any M: the portable code
+  }
+}
+
 __attribute__((target("avx2"))) void kl_rows_avx2(const RowStore<float>& probs, const RowStore<int16_t>& qlogp,
                                                   const RowStore<int32_t>& links, const int32_t* idx, size_t n,
                                                   int M, RowStore<float>& out) {
@@ -487,6 +533,28 @@ bool fuse_row(float* s, const float* in, float inv, int M) {
   return diff != 0;
 }
 
+// The portable range check and sums of the probability rows (see check_rows_avx2_t): every
+// value in [0, vmax] (NaN fails; comparisons vectorise), then inv_sum[r] = 1 / (row sum in
+// lane_sum's order) when inv_sum is given. Returns whether all values pass and all sums are
+// positive.
+bool check_rows(const float* probs, int64_t n, int M, float vmax, float* inv_sum) {
+  int bad = 0;
+  // The input is usually not in cache yet: it streams in, requested 1 KB ahead.
+  for (int64_t base = 0; base < n * M; base += 16) {
+    __builtin_prefetch(probs + base + 256);
+    const int64_t end = std::min(base + 16, n * M);
+    for (int64_t i = base; i < end; ++i) bad |= int(!(probs[i] >= 0.0f)) | int(probs[i] > vmax);
+  }
+  bool all_positive = true;
+  for (int64_t r = 0; r < n; ++r) {
+    const float* p = probs + r * M;
+    const float sum = lane_sum(M, [p](int k) { return p[k]; });
+    all_positive &= sum > 0.0f;
+    if (inv_sum) inv_sum[r] = 1.0f / sum;
+  }
+  return bad == 0 && all_positive;
+}
+
 // The kernels PointMap runs: the AVX2 variants where nf_avx2_enabled() (block_grid.hpp: the
 // CPU, NAVFUSION_NO_AVX2, NF_FORCE_BASELINE), else the portable ones.
 #ifdef NF_HAVE_AVX2_KL
@@ -500,6 +568,13 @@ bool fuse_row_any(float* s, const float* in, float inv, int M) {
   if (use_avx2()) return fuse_row_avx2(s, in, inv, M);
 #endif
   return fuse_row(s, in, inv, M);
+}
+
+bool check_rows_any(const float* probs, int64_t n, int M, float vmax, float* inv_sum) {
+#ifdef NF_HAVE_AVX2_KL
+  if (use_avx2()) return check_rows_avx2(probs, n, M, vmax, inv_sum);
+#endif
+  return check_rows(probs, n, M, vmax, inv_sum);
 }
 
 void log_rows_any(const RowStore<float>& probs, RowStore<int16_t>& qlogp, const int32_t* idx, size_t n, int M) {
@@ -597,8 +672,8 @@ PointMap::PointMap(const PointMapConfig& c)
 
 void PointMap::validate(const float* points, const float* probs, int64_t n, float* inv_sum) const {
   if (n < 0) throw InputError("negative number of points");
-  // Fast path: one branch-free pass over each whole array (comparisons vectorise): every
-  // |coordinate| <= 1e5 and every probability in [0, FLT_MAX / 4096] (NaN fails both
+  // Fast path: branch-free passes over the points and the probability rows (check_rows_any):
+  // every |coordinate| <= 1e5 and every probability in [0, FLT_MAX / 4096] (NaN fails both
   // comparisons; -0.0 passes, as it should). Then every row sum is finite, and it is positive
   // exactly when the row has a positive value; the sums are kept (inv_sum[r] = 1 / sum) for
   // the normalisation. Only when something fails does the slow pass below run, to name the
@@ -607,22 +682,8 @@ void PointMap::validate(const float* points, const float* probs, int64_t n, floa
   const float vmax = std::numeric_limits<float>::max() / 4096;
   int bad = 0;
   for (int64_t i = 0; i < n * 3; ++i) bad |= int(!(std::fabs(points[i]) <= lim));
-  // The input is usually not in cache yet: it streams in, requested 1 KB ahead.
-  for (int64_t base = 0; base < n * M_; base += 16) {
-    __builtin_prefetch(probs + base + 256);
-    const int64_t end = std::min(base + 16, n * M_);
-    for (int64_t i = base; i < end; ++i) bad |= int(!(probs[i] >= 0.0f)) | int(probs[i] > vmax);
-  }
-  bool ok = bad == 0;
-  bool all_positive = true;
-  for (int64_t r = 0; r < n; ++r) {
-    const float* p = probs + r * M_;
-    const float sum = lane_sum(M_, [p](int k) { return p[k]; });
-    all_positive &= sum > 0.0f;
-    if (inv_sum) inv_sum[r] = 1.0f / sum;
-  }
-  ok = ok && all_positive;
-  if (ok) return;
+  const bool rows_ok = check_rows_any(probs, n, M_, vmax, inv_sum);
+  if (bad == 0 && rows_ok) return;
   for (int64_t r = 0; r < n; ++r) {
     for (int a = 0; a < 3; ++a) {
       const float v = points[r * 3 + a];
