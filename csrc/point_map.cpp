@@ -1010,13 +1010,6 @@ int32_t PointMap::append(float px, float py, float pz, const float* p) {
   return i;
 }
 
-void PointMap::mark_links_dirty(int32_t j) {
-  if (!(flags_[j] & kLinksChanged)) {
-    flags_[j] |= kLinksChanged;
-    dirty_links_.push_back(j);
-  }
-}
-
 void PointMap::link_new_points(int32_t first, int32_t end) {
   // Links of the new points [first, end) and their effect on the older points' links. A link
   // is the minimum of (d2, index) over the points in its octant and distance range, so each

@@ -126,7 +126,6 @@ class PointMap {
   void fuse_into(int32_t q, const float* in, float inv);
   int32_t append(float px, float py, float pz, const float* p_normalised);
   void link_new_points(int32_t first, int32_t end);
-  void mark_links_dirty(int32_t i);
 
   PointMapConfig cfg_;
   int M_;
