@@ -16,6 +16,12 @@
 namespace navfusion {
 namespace {
 
+// floor / ceil as an integer, clamped to +-2^40 (far beyond any map side): a finite but huge
+// pose must not overflow the conversion (the numpy code's Python ints do not), and the callers
+// clamp the result to the map anyway.
+int64_t floor_clamped(double v) { return int64_t(std::floor(std::max(-0x1p40, std::min(0x1p40, v)))); }
+int64_t ceil_clamped(double v) { return int64_t(std::ceil(std::max(-0x1p40, std::min(0x1p40, v)))); }
+
 std::string format_float(float v) {
   char buf[32];
   std::snprintf(buf, sizeof buf, "%g", double(v));
@@ -128,8 +134,8 @@ MapUpdateResult update_map(const MapFrame& f, const MapParams& p, MapArrays& m) 
       const size_t i = size_t(r) * w + c;
       if ((flag[i] & kInside) && hd[i] * inv_s > beyond_at[c]) beyond.push_back(int64_t(i));
     }
-  const int64_t ar = int64_t(std::floor(f.agent_y / s + n / 2.0));
-  const int64_t ac = int64_t(std::floor(f.agent_x / s + n / 2.0));
+  const int64_t ar = floor_clamped(f.agent_y / s + n / 2.0);
+  const int64_t ac = floor_clamped(f.agent_x / s + n / 2.0);
   const int fr_ = p.footprint_radius;
   lo_r = std::min(lo_r, double(ar - fr_));
   hi_r = std::max(hi_r, double(ar + fr_));
@@ -142,9 +148,12 @@ MapUpdateResult update_map(const MapFrame& f, const MapParams& p, MapArrays& m) 
     lo_c = std::min(lo_c, pc);
     hi_c = std::max(hi_c, pc);
   }
-  const int r0 = std::max(0, int(std::floor(lo_r)) - 1), c0 = std::max(0, int(std::floor(lo_c)) - 1);
-  const int r1 = std::min(n, int(std::ceil(hi_r)) + 2), c1 = std::min(n, int(std::ceil(hi_c)) + 2);
-  if (r0 >= r1 || c0 >= c1) return out;  // the whole view lies outside the map
+  // (Not-a-number corners cannot come from a checked frame; they count as outside.)
+  if (std::isnan(lo_r) || std::isnan(hi_r) || std::isnan(lo_c) || std::isnan(hi_c)) return out;
+  const int64_t r0l = std::max<int64_t>(0, floor_clamped(lo_r) - 1), c0l = std::max<int64_t>(0, floor_clamped(lo_c) - 1);
+  const int64_t r1l = std::min<int64_t>(n, ceil_clamped(hi_r) + 2), c1l = std::min<int64_t>(n, ceil_clamped(hi_c) + 2);
+  if (r0l >= r1l || c0l >= c1l) return out;  // the whole view lies outside the map
+  const int r0 = int(r0l), c0 = int(c0l), r1 = int(r1l), c1 = int(c1l);
 
   // The category points (picked: inside, background <= 0.5; good: argmax not background,
   // p > 0, p >= category_min_prob), validated before anything changes.

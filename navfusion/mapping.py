@@ -32,6 +32,7 @@ from navfusion import _mapping
 from navfusion.camera import Intrinsics
 
 OBSTACLE, EXPLORED, FIRST_CATEGORY = 0, 1, 2
+MAX_COORDINATE_M = 1e6  # poses beyond this are refused (far outside any map)
 
 
 @dataclass(frozen=True)
@@ -402,9 +403,14 @@ class SemanticMap2D:
         T = np.asarray(camera_to_world, dtype=np.float64)
         if T.shape != (4, 4) or not np.all(np.isfinite(T)):
             raise ValueError(f"camera_to_world must be a finite (4, 4) matrix, got shape {T.shape}")
+        if np.abs(T[:3, :3]).max() > 1.0 + 1e-3:
+            raise ValueError("camera_to_world's upper-left 3x3 block must be a rotation (entries in [-1, 1])")
         pose = np.asarray(agent_pose, dtype=np.float64)
         if pose.shape != (3,) or not np.all(np.isfinite(pose)):
             raise ValueError(f"agent_pose must be finite (x, y, heading), got {agent_pose!r}")
+        if max(np.abs(T[:3, 3]).max(), np.abs(pose[:2]).max()) > MAX_COORDINATE_M:
+            raise ValueError(f"camera_to_world's translation and agent_pose must lie within "
+                             f"+-{MAX_COORDINATE_M:g} m of the episode start")
         k = cfg.pixel_stride
         d = np.ascontiguousarray(depth[::k, ::k], dtype=np.float32)  # (h, w)
         lowest = d.min()

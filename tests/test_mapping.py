@@ -447,6 +447,15 @@ def test_bad_inputs_raise(smap):
         smap.update(good, None, T[:3], (0, 0, 0))
     with pytest.raises(ValueError, match="agent_pose"):
         smap.update(good, None, T, (0, np.nan, 0))
+    with pytest.raises(ValueError, match="rotation"):
+        smap.update(good, None, np.diag([1e30, 1e30, 1e30, 1.0]), (0, 0, 0))
+    for far_T, far_pose in ((camera_to_world(1e30, 0, 0, CH), (0, 0, 0)), (T, (0, -1e300, 0))):
+        for update in (smap.update, smap.update_numpy):
+            with pytest.raises(ValueError, match="within"):
+                update(good, None, far_T, far_pose)
+    assert smap.known_bounds() is None  # nothing above changed the map
+    far = camera_to_world(9e5, -9e5, 0.3, CH)  # valid, far outside the map: nothing to write
+    assert smap.update(good, None, far, (9e5, -9e5, 0.3)).new_explored_m2 == 0.0 and smap.known_bounds() is None
     with pytest.raises(ValueError, match="probabilities"):
         sem = background()
         sem[..., M] = 0.2
