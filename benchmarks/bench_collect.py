@@ -2,6 +2,7 @@
 
     OPENBLAS_NUM_THREADS=1 pytest benchmarks/bench_collect.py --benchmark-only -s
     OPENBLAS_NUM_THREADS=1 python benchmarks/bench_collect.py                 # one core: collector vs peer
+    ... --split train --process                  # the same on train houses, and a 1-worker process collector
     OPENBLAS_NUM_THREADS=1 python benchmarks/bench_collect.py --scaling 1,2,4,8,16   # many cores
     ... --scaling 15 --points 4096 --map-size 240 --worlds 2 --policy-device cuda   # paper sizes, GPU policy
 
@@ -94,13 +95,19 @@ def collector_steps_per_s(env_cfg: dict, frames: int, backend: str = "direct", n
     return {"frames": steps, "seconds": elapsed, "steps_per_s": steps / elapsed}
 
 
-def compare(frames: int = 1500, points: int = 1024, map_size: int = 60) -> dict:
+def compare(frames: int = 1500, points: int = 1024, map_size: int = 60, split: str = "val",
+            process: bool = False) -> dict:
+    """The direct collector against the peer on one core; with `process`, also a process
+    collector with one worker (the same env in a worker process, the policy there too)."""
     torch.set_num_threads(1)  # per core: the policy's forward passes on the same core
-    cfg = env_config(points, map_size)
+    cfg = env_config(points, map_size, split=split)
     peer = peer_steps_per_s(cfg, frames)
     coll = collector_steps_per_s(cfg, frames)
-    return {"collector_steps_per_s": coll["steps_per_s"], "peer_steps_per_s": peer["steps_per_s"],
-            "slowdown": peer["steps_per_s"] / coll["steps_per_s"], "frames": coll["frames"]}
+    out = {"collector_steps_per_s": coll["steps_per_s"], "peer_steps_per_s": peer["steps_per_s"],
+           "slowdown": peer["steps_per_s"] / coll["steps_per_s"], "frames": coll["frames"]}
+    if process:
+        out["process_steps_per_s"] = collector_steps_per_s(cfg, frames, backend="process")["steps_per_s"]
+    return out
 
 
 def scaling(ks, frames_per_worker: int = 600, points: int = 1024, map_size: int = 60,
@@ -133,12 +140,16 @@ def main() -> None:
     p.add_argument("--scaling", type=str, default=None, help="comma-separated worker counts, e.g. 1,2,4,8,16")
     p.add_argument("--policy-device", default="cpu", help="where the workers run the policy (scaling only)")
     p.add_argument("--worlds", type=int, default=1, help="worlds per worker (scaling only)")
+    p.add_argument("--split", default="val", help="houses of the one-core comparison (scaling: train)")
+    p.add_argument("--process", action="store_true", help="one-core comparison: also a 1-worker process collector")
     args = p.parse_args()
     if args.scaling:
         scaling([int(k) for k in args.scaling.split(",")], max(args.frames // 2, 200), args.points, args.map_size,
                 args.policy_device, args.worlds)
         return
-    r = compare(args.frames, args.points, args.map_size)
+    r = compare(args.frames, args.points, args.map_size, args.split, args.process)
+    if args.process:
+        print(f"collector (process, 1 worker): {r['process_steps_per_s']:.1f} low-level steps/s")
     print(f"collector (direct, 1 thread): {r['collector_steps_per_s']:.1f} low-level steps/s\n"
           f"peer (agent + world loop):    {r['peer_steps_per_s']:.1f} low-level steps/s\n"
           f"slowdown {r['slowdown']:.2f}x (target <= 1.3x) over {r['frames']} frames")
