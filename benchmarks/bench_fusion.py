@@ -8,8 +8,8 @@ points/s, bytes per point; the same stream through the peer in the same run, and
 
 Second workload (`-k agent`): the agent's own input, 300 frames of a random walk in a val house
 rendered at 160 x 120 with the noisy predictor (M = 22, background included), 512 valid pixels
-per frame drawn and back-projected as `integrate_depth` does; about a third of its rows are new
-points (an eighth in the synthetic stream), so the link search weighs more.
+per frame drawn and back-projected as `integrate_depth` does; about 30 % of its rows are new
+points (13 % in the synthetic stream), so the link search weighs more.
 """
 from __future__ import annotations
 
