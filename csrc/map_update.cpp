@@ -199,11 +199,9 @@ MapUpdateResult update_map(const MapFrame& f, const MapParams& p, MapArrays& m) 
   std::vector<uint8_t> seen(size_t(ch) * size_t(cw), 0);
   fill_fan(seen.data(), ch, cw, cam_r - r0, cam_c - c0, f.directions, free_range.data(), w);
   for (int64_t i : beyond) seen[size_t(int64_t(fr[i]) - r0) * cw + size_t(int64_t(fc[i]) - c0)] = 1;
-  const bool disc_inside = fr_ <= ar && ar < n - fr_ && fr_ <= ac && ac < n - fr_;
-  for (int k = 0; k < p.num_footprint; ++k) {
+  for (int k = 0; k < p.num_footprint; ++k) {  // the disc's cells inside the map (all in the crop)
     const int64_t rr = p.footprint[2 * k] + ar, cc = p.footprint[2 * k + 1] + ac;
-    if (!disc_inside && !(rr >= 0 && rr < n && cc >= 0 && cc < n)) continue;
-    seen[size_t(rr - r0) * cw + size_t(cc - c0)] = 1;
+    if (rr >= 0 && rr < n && cc >= 0 && cc < n) seen[size_t(rr - r0) * cw + size_t(cc - c0)] = 1;
   }
   float* explored = m.full + size_t(n) * n;
   for (int r = 0; r < ch; ++r) {

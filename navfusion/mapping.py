@@ -154,8 +154,6 @@ class SemanticMap2D:
         self._inflation = disk_offsets(config.inflation_m / config.cell_size_m)
         self._footprint = disk_offsets(config.agent_radius_m / config.cell_size_m)
         self._foot_r = int(np.abs(self._footprint).max())
-        self._inflation64 = np.ascontiguousarray(self._inflation, dtype=np.int64)
-        self._footprint64 = np.ascontiguousarray(self._footprint, dtype=np.int64)
         self._geometry: dict[tuple[int, int], _ViewGeometry] = {}
         self.reset()
 
@@ -304,7 +302,7 @@ class SemanticMap2D:
         touched, new_explored, new_obstacles, num_points, r0, r1, c0, c1 = _mapping.update_map(
             d, semantic, geo.u, geo.v, T, self._directions(geo, T), float(pose[0]), float(pose[1]),
             self._full, self._traversable, self._category_max, s, cfg.max_depth_m, lo, hi,
-            cfg.camera_height_m, cfg.category_min_prob, self._inflation64, self._footprint64, self._foot_r)
+            cfg.camera_height_m, cfg.category_min_prob, self._inflation, self._footprint, self._foot_r)
         if not touched:  # the whole view lies outside the map
             return MapUpdate(0.0, 0, num_points)
         self._explored_cells += new_explored

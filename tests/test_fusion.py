@@ -431,6 +431,26 @@ for case, (m_cls, block, kinds) in enumerate([(21, 0.10, ("surface", "boundaries
                 m.consistency
     for name in ("positions", "probs", "links", "consistency"):
         out[f"{case}_{name}"] = getattr(m, name)
+# The validation kernels: a bad value at every class position (and an all-zero row) is refused.
+for m_cls in (5, 21, 40):
+    refused = []
+    for k in range(m_cls):
+        for bad in (np.nan, -1.0, np.inf, 1e35):
+            probs = np.full((3, m_cls), 0.5, np.float32)
+            probs[1, k] = bad
+            try:
+                PointMap(m_cls).integrate(np.arange(9, dtype=np.float32).reshape(3, 3), probs)
+                refused.append(0)
+            except ValueError:
+                refused.append(1)
+    probs = np.full((3, m_cls), 0.5, np.float32)
+    probs[2] = 0.0
+    try:
+        PointMap(m_cls).integrate(np.arange(9, dtype=np.float32).reshape(3, 3), probs)
+        refused.append(0)
+    except ValueError:
+        refused.append(1)
+    out[f"refused_{m_cls}"] = np.array(refused)
 np.savez(sys.argv[1], **out)
 """
 
@@ -456,6 +476,7 @@ def test_avx2_and_baseline_kernels_build_the_same_map(tmp_path):
             results[label] = {k: f[k] for k in f.files}
     a, b = results["default"], results["baseline"]
     assert a.keys() == b.keys()
+    assert all(a[k].all() for k in a if k.startswith("refused_"))  # and so, by the loop below, b
     for key in a:
         if key.endswith("consistency"):
             np.testing.assert_allclose(a[key], b[key], atol=1e-5)
