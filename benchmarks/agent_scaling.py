@@ -7,7 +7,9 @@ what the machine loses when all its cores are busy from what collection adds.
 Each of k processes plays the same `--episodes` val episodes with the `corners` agent
 and the noisy predictor at 160x120, capped at 300 steps; steps/s counts agent.act +
 world.step, not world.reset (house building). All processes start together (a barrier) and
-the aggregate rate is the total steps over the slowest process's time.
+the aggregate rate is the total steps over the slowest process's time. Each line is followed by
+the mean milliseconds per step of each stage (the world's step, then the agent's stages), which
+shows which stage slows down when all cores are busy.
 """
 from __future__ import annotations
 
@@ -26,7 +28,8 @@ def worker(index: int, episodes: int, barrier, out) -> None:
     agent = make_agent("corners", AgentConfig(num_categories=21, width=160, height=120))
     world.reset(seed=0)  # the first house outside the timing
     barrier.wait()
-    steps, spent = 0, 0.0
+    steps, spent, world_s = 0, 0.0, 0.0
+    agent.timings.clear()
     t_start = time.perf_counter()
     for ep in range(episodes):
         obs = world.reset(seed=ep)  # every process plays the same episodes
@@ -34,10 +37,14 @@ def worker(index: int, episodes: int, barrier, out) -> None:
         agent.reset(obs, seed=ep)
         done = False
         while not done:
-            obs, done, _ = world.step(agent.act(obs))
+            action = agent.act(obs)
+            t_world = time.perf_counter()
+            obs, done, _ = world.step(action)
+            world_s += time.perf_counter() - t_world
             steps += 1
         spent += time.perf_counter() - t
-    out.put((steps, spent, time.perf_counter() - t_start))
+    stages = {"world": world_s, **agent.timings}
+    out.put((steps, spent, time.perf_counter() - t_start, {k: v / steps * 1e3 for k, v in stages.items()}))
     world.close()
 
 
@@ -52,8 +59,9 @@ def run(k: int, episodes: int) -> dict:
         p.join()
     steps = sum(r[0] for r in results)
     per_worker = [r[0] / r[1] for r in results]
+    stages = {name: sum(r[3].get(name, 0.0) for r in results) / k for name in results[0][3]}
     return {"k": k, "steps": steps, "steps_per_s": steps / max(r[1] for r in results),
-            "per_worker_mean": sum(per_worker) / k}
+            "per_worker_mean": sum(per_worker) / k, "stage_ms": stages}
 
 
 def main() -> None:
@@ -67,6 +75,7 @@ def main() -> None:
         base = base or r["per_worker_mean"]
         print(f"k={k:3d}  {r['steps_per_s']:8.1f} steps/s (over the slowest worker)  "
               f"{r['per_worker_mean']:6.1f} per worker  efficiency {r['per_worker_mean'] / base:5.2f}", flush=True)
+        print("       ms per step: " + "  ".join(f"{n} {v:.3f}" for n, v in r["stage_ms"].items()), flush=True)
 
 
 if __name__ == "__main__":

@@ -12,7 +12,9 @@ collect   low-level steps/s of `Collector(backend="direct")` over `NavMacroEnv` 
           loop with random actions and the same policy observation at every decision, on the
           same episodes. Target: the collector within 1.3x of the peer's steps/s.
 scaling   steps/s of `Collector(backend="process", num_collectors=k)`, one world and one
-          thread per worker, for each k (run it on a machine with >= k free cores).
+          thread per worker, for each k (run it on a machine with >= k free cores); synchronous
+          batches of 8 decisions per world (each waits for the slowest worker), or with
+          --async each worker's batch as soon as it is ready.
 Both use 160 x 120 frames, the noisy predictor and the laptop training config's observation
 sizes (1024 points, 60 x 60 map) unless --points/--map-size say otherwise.
 """
@@ -70,14 +72,16 @@ def peer_steps_per_s(env_cfg: dict, frames: int) -> dict:
 
 
 def collector_steps_per_s(env_cfg: dict, frames: int, backend: str = "direct", num_collectors: int = 1,
-                          decisions_per_batch: int | None = None, policy_device: str = "cpu") -> dict:
+                          decisions_per_batch: int | None = None, policy_device: str = "cpu",
+                          sync: bool = True) -> dict:
     """Low-level steps/s of a TorchRL Collector; the first batch (house generation, worker
-    start-up) is not timed."""
+    start-up) is not timed. sync=False: each batch is one worker's 8 decisions per world, as
+    soon as it is ready (no waiting for the slowest worker)."""
     env = make_env(env_cfg)
     heads = make_heads(env.num_categories, env.num_explore_actions, env.num_identify_actions)
     env.close()
-    per_batch = decisions_per_batch or 8 * num_collectors * env_cfg["num_worlds"]
-    collector = make_collector({"backend": backend, "num_collectors": num_collectors, "sync": True,
+    per_batch = decisions_per_batch or 8 * (num_collectors if sync else 1) * env_cfg["num_worlds"]
+    collector = make_collector({"backend": backend, "num_collectors": num_collectors, "sync": sync,
                                 "decisions_per_batch": per_batch, "policy_device": policy_device},
                                env_cfg, make_policy(heads))
     steps, t0 = 0, None
@@ -111,16 +115,16 @@ def compare(frames: int = 1500, points: int = 1024, map_size: int = 60, split: s
 
 
 def scaling(ks, frames_per_worker: int = 600, points: int = 1024, map_size: int = 60,
-            policy_device: str = "cpu", num_worlds: int = 1) -> list[dict]:
+            policy_device: str = "cpu", num_worlds: int = 1, sync: bool = True) -> list[dict]:
     rows = []
     for k in ks:
         cfg = env_config(points, map_size, num_worlds=num_worlds, split="train")
         r = collector_steps_per_s(cfg, frames_per_worker * k, backend="process", num_collectors=k,
-                                  policy_device=policy_device)
+                                  policy_device=policy_device, sync=sync)
         rows.append({"k": k, "steps_per_s": r["steps_per_s"], "per_worker": r["steps_per_s"] / k})
         base = rows[0]["per_worker"]
         print(f"k={k:3d}  {r['steps_per_s']:8.1f} steps/s  {r['steps_per_s'] / k:6.1f} per worker  "
-              f"efficiency {r['steps_per_s'] / k / base:5.2f}", flush=True)
+              f"efficiency {r['steps_per_s'] / k / base:5.2f}  ({'sync' if sync else 'async'})", flush=True)
     return rows
 
 
@@ -142,10 +146,12 @@ def main() -> None:
     p.add_argument("--worlds", type=int, default=1, help="worlds per worker (scaling only)")
     p.add_argument("--split", default="val", help="houses of the one-core comparison (scaling: train)")
     p.add_argument("--process", action="store_true", help="one-core comparison: also a 1-worker process collector")
+    p.add_argument("--async", dest="sync", action="store_false",
+                   help="scaling: asynchronous collection (each batch one worker's, no waiting for the slowest)")
     args = p.parse_args()
     if args.scaling:
         scaling([int(k) for k in args.scaling.split(",")], max(args.frames // 2, 200), args.points, args.map_size,
-                args.policy_device, args.worlds)
+                args.policy_device, args.worlds, args.sync)
         return
     r = compare(args.frames, args.points, args.map_size, args.split, args.process)
     if args.process:

@@ -223,10 +223,11 @@ def test_process_backend_sync_and_async_batch_layouts():
     one worker's T decisions (worlds, T), collected while the trainer updates. Time stays the
     last dimension either way, which is what GAE needs."""
     sync = first_batch("process", num_collectors=2, decisions_per_batch=4, sync=True)
-    free = first_batch("process", num_collectors=2, decisions_per_batch=4, sync=False)
-    assert sync.batch_size == (2, 1, 2) and free.batch_size == (1, 4)
+    # An asynchronous batch is one worker's: it need not split over the workers.
+    free = first_batch("process", num_collectors=2, decisions_per_batch=3, sync=False)
+    assert sync.batch_size == (2, 1, 2) and free.batch_size == (1, 3)
     for data in (sync, free):
-        assert data.numel() == 4 and (data["next", "low_level_steps"] >= 1).all()
+        assert (data["next", "low_level_steps"] >= 1).all()
 
 
 def test_ray_backend_collects_one_batch_locally():
@@ -273,6 +274,12 @@ def test_bad_collector_configs_raise():
     with pytest.raises(ValueError, match="multiple of"):
         make_collector({"backend": "direct", "decisions_per_batch": 3, "policy_device": "cpu"},
                        {**ENV_CFG, "num_worlds": 2}, make_policy(heads))
+    with pytest.raises(ValueError, match="num_collectors x env.num_worlds = 2 x 1"):  # a sync batch splits
+        make_collector({"backend": "process", "num_collectors": 2, "sync": True, "decisions_per_batch": 3,
+                        "policy_device": "cpu"}, ENV_CFG, make_policy(heads))
+    with pytest.raises(ValueError, match="sync=false"):
+        make_collector({"backend": "process", "num_collectors": 2, "sync": False, "decisions_per_batch": 3,
+                        "policy_device": "cpu"}, {**ENV_CFG, "num_worlds": 2}, make_policy(heads))
     with pytest.raises(ValueError, match="backend"):
         make_collector({"backend": "mpi", "decisions_per_batch": 4, "policy_device": "cpu"}, ENV_CFG,
                        make_policy(heads))

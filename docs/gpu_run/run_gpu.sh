@@ -7,13 +7,15 @@
 #            time is up — killed, it leaves its last checkpoint in /tmp/train.
 #   PHASE=2  resume that run (resume=...) for TRAIN_S seconds, then evaluate the checkpoint and
 #            the corners+fixed3d baseline on the same 200 val episodes.
-#   PHASE=3  speed only: collection scaling 1 -> 16, training throughput for ASYNC_S seconds
-#            with asynchronous collection (collector.sync=false, ASYNC_DPB decisions per worker
-#            batch), the bare agent on 1 and 16 processes, then SYNC_S seconds (0: skip) with
+#   PHASE=3  speed only: the bare agent on 1 and 16 processes (with its stages), collection
+#            scaling 1 -> 16, training throughput for ASYNC_S seconds with asynchronous
+#            collection (collector.sync=false, ASYNC_DPB decisions per worker batch), then SYNC_S seconds (0: skip) with
 #            synchronous collection; metrics_async.csv and metrics_sync.csv land in $OUT.
 #   PHASE=4  where the workers' policy should run: collection at paper sizes (4,096 points,
 #            240^2 map, 2 worlds per worker) on NC workers (default 15) with the policy on the
 #            CPU and then on CUDA (collect_cpu.txt, collect_cuda.txt; POLICY_S seconds each).
+#   PHASE=5  PHASE=3's speed measurements without training (the bare agent and collection
+#            scaling, synchronous and asynchronous), then PHASE=4.
 # Results land in $OUT (the device tool's output folder).
 # Before (on the development machine; .device/ is not in git): the cp312 wheels, ~20 MB,
 #   python3.12 -m pip wheel --no-deps -w .device/wheels .            # navfusion, from this tree
@@ -41,19 +43,33 @@ train() {  # $1: seconds
   cp /tmp/train/metrics.csv $OUT/metrics.csv 2>/dev/null
 }
 
-if [ "${PHASE:-1}" = 4 ]; then
+speed() {  # the bare agent and collection scaling (laptop sizes), 1 -> 16 processes
+  lscpu | grep -E "^(Model name|Thread|Core|Socket|CPU\(s\)|L3)" | tee $OUT/lscpu.txt
+  timeout ${AGENT_S:-100} python $REPO/benchmarks/agent_scaling.py --workers ${AGENT_K:-1,16} --episodes 3 | tee $OUT/agent_scaling.txt
+  for mode in sync async; do  # async: each worker's batch as soon as it is ready
+    flag=""; [ $mode = async ] && flag=--async
+    timeout ${SCALING_S:-200} python $REPO/benchmarks/bench_collect.py --scaling ${SCALING:-1,16} --frames ${SCALING_FRAMES:-2400} $flag 2>&1 \
+      | grep -vE "Warning|warn\(" | tail -4 | tee $OUT/collect_scaling_$mode.txt
+  done
+}
+policy_devices() {  # paper-size collection on NC workers x 2 worlds, the workers' policy on the CPU, then CUDA
   for dev in cpu cuda; do
-    timeout ${POLICY_S:-200} python $REPO/benchmarks/bench_collect.py --scaling ${NC:-15} --frames 3000 --points 4096 \
+    timeout ${POLICY_S:-200} python $REPO/benchmarks/bench_collect.py --scaling ${NC:-15} --frames ${POLICY_FRAMES:-3000} --points 4096 \
       --map-size 240 --worlds 2 --policy-device $dev 2>&1 | grep -vE "Warning|warn\(" | tail -3 | tee $OUT/collect_$dev.txt
   done
+}
+
+if [ "${PHASE:-1}" = 5 ]; then
+  speed
+  policy_devices
+elif [ "${PHASE:-1}" = 4 ]; then
+  policy_devices
 elif [ "${PHASE:-1}" = 3 ]; then
   # Most wanted first: a call cut short by the device's time still returns what is in $OUT.
-  timeout ${SCALING_S:-200} python $REPO/benchmarks/bench_collect.py --scaling ${SCALING:-1,16} --frames 2400 2>&1 \
-    | grep -vE "Warning|warn\(" | tail -4 | tee $OUT/collect_scaling.txt
+  speed
   rm -rf /tmp/train
   train ${ASYNC_S:-200} collector.sync=false collector.decisions_per_batch=${ASYNC_DPB:-60}
   cp /tmp/train/metrics.csv $OUT/metrics_async.csv 2>/dev/null
-  timeout 120 python $REPO/benchmarks/agent_scaling.py --workers ${AGENT_K:-1,16} --episodes 3 | tee $OUT/agent_scaling.txt
   if [ "${SYNC_S:-200}" != 0 ]; then
     rm -rf /tmp/train
     train ${SYNC_S:-200}

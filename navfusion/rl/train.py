@@ -236,16 +236,20 @@ def make_collector(collector_cfg: dict, env_cfg: dict, policy):
         raise ValueError(f"collector.backend={backend!r} is unknown; expected 'direct', 'process' or 'ray'")
     workers = 1 if backend == "direct" else int(collector_cfg["num_collectors"])
     per_batch, worlds = int(collector_cfg["decisions_per_batch"]), int(env_cfg["num_worlds"])
-    if workers < 1 or per_batch < 1 or per_batch % (workers * worlds):
+    sync = backend == "direct" or bool(collector_cfg.get("sync", True))
+    # A synchronous batch is split over the workers; an asynchronous one is one worker's.
+    share = workers * worlds if sync else worlds
+    if workers < 1 or per_batch < 1 or per_batch % share:
         raise ValueError(f"collector.decisions_per_batch={per_batch} must be a positive multiple of "
-                         f"num_collectors x env.num_worlds = {workers} x {worlds}")
+                         + (f"num_collectors x env.num_worlds = {workers} x {worlds}" if sync else
+                            f"env.num_worlds = {worlds} (sync=false: each batch is one worker's)"))
     kwargs = dict(frames_per_batch=per_batch, total_frames=-1, policy_device=collector_cfg["policy_device"],
                   env_device="cpu", storing_device="cpu", auto_register_policy_transforms=False, trust_policy=True)
     if backend == "direct":
         return Collector(partial(make_env, env_cfg), policy, backend="direct", **kwargs)
     factories = [partial(make_worker_env, env_cfg, w, workers) for w in range(workers)]
     if backend == "process":
-        return Collector(factories, policy, backend="process", sync=bool(collector_cfg.get("sync", True)), **kwargs)
+        return Collector(factories, policy, backend="process", sync=sync, **kwargs)
     import ray
 
     rc = collector_cfg.get("ray") or {}
@@ -256,7 +260,7 @@ def make_collector(collector_cfg: dict, env_cfg: dict, policy):
     remote = {"num_cpus": float(rc.get("actor_cpus", 1)), "memory": int(float(rc.get("actor_memory_gb", 1.0)) * 2**30)}
     inner = {k: kwargs.pop(k) for k in ("auto_register_policy_transforms", "trust_policy")}
     kwargs["total_frames"] = 2**62  # RayCollector stops at once on -1 ("endless" elsewhere)
-    collector = Collector(factories, policy, backend="ray", sync=bool(collector_cfg.get("sync", True)),
+    collector = Collector(factories, policy, backend="ray", sync=sync,
                           backend_options={"remote_configs": remote, "collector_kwargs": inner}, **kwargs)
     collector.update_policy_weights_(policy)  # Ray's weight sync starts with a first explicit push
     return collector
