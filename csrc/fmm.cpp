@@ -12,6 +12,7 @@ namespace navfusion {
 namespace {
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
+constexpr size_t kKeepCells = size_t(1) << 22;  // ~70 MB of grids kept between calls at most
 
 // The grid padded by two blocked cells on every side, so that neighbour reads need no bounds
 // checks. frozen[i] is the final value of a frozen cell and +inf for every other cell, so an
@@ -60,25 +61,54 @@ struct Marcher {
 // binary heap's unpredictable branches. Equal keys pop last-in first-out.
 class RadixHeap {
  public:
+  // Empties the heap, keeping the buckets' memory for the next march.
+  void clear() {
+    for (auto& b : buckets_) b.clear();
+    last_ = 0;
+    size_ = 0;
+    nonempty_ = 0;
+  }
   bool empty() const { return size_ == 0; }
   void push(float key, int32_t cell) {
     uint32_t k = bits(key);
     if (k < last_) k = last_;
-    buckets_[bucket(k)].push_back({k, cell});
+    const int b = bucket(k);
+    buckets_[b].push_back({k, cell});
+    nonempty_ |= uint64_t(1) << b;
     ++size_;
   }
-  int32_t pop() {
-    if (buckets_[0].empty()) {
-      int b = 1;
-      while (buckets_[b].empty()) ++b;
+  // The next entry whose cell is still open (-1 once none is left). Entries of cells frozen
+  // meanwhile are dropped as their bucket is redistributed: the others keep their keys and
+  // their order, so the cells come out exactly as if every entry were popped and the stale
+  // ones skipped.
+  int32_t pop(const uint8_t* open) {
+    while (!(nonempty_ & 1)) {
+      if (nonempty_ == 0) return -1;
+      const int b = __builtin_ctzll(nonempty_);  // the lowest non-empty bucket
+      auto& from = buckets_[b];
       uint32_t lo = UINT32_MAX;
-      for (const auto& e : buckets_[b]) lo = std::min(lo, e.first);
+      size_t live = 0;
+      for (const auto& e : from) {
+        if (!open[e.second]) continue;
+        lo = std::min(lo, e.first);
+        from[live++] = e;
+      }
+      size_ -= from.size() - live;
+      from.resize(live);
+      nonempty_ &= ~(uint64_t(1) << b);
+      if (live == 0) continue;
       last_ = lo;
-      for (const auto& e : buckets_[b]) buckets_[bucket(e.first)].push_back(e);
-      buckets_[b].clear();
+      for (const auto& e : from) {  // every key now differs from last_ below bit b - 1
+        const int to = bucket(e.first);
+        buckets_[to].push_back(e);
+        nonempty_ |= uint64_t(1) << to;
+      }
+      from.clear();
     }
-    const int32_t cell = buckets_[0].back().second;
-    buckets_[0].pop_back();
+    auto& zero = buckets_[0];
+    const int32_t cell = zero.back().second;
+    zero.pop_back();
+    if (zero.empty()) nonempty_ &= ~uint64_t(1);
     --size_;
     return cell;
   }
@@ -93,6 +123,7 @@ class RadixHeap {
   std::vector<std::pair<uint32_t, int32_t>> buckets_[33];
   uint32_t last_ = 0;
   size_t size_ = 0;
+  uint64_t nonempty_ = 0;  // bit b: bucket b holds an entry
 };
 
 }  // namespace
@@ -105,15 +136,24 @@ int64_t fmm_distance(const uint8_t* domain, const uint8_t* sources, int h, int w
   const int64_t n = int64_t(h) * w;
   double limit = band > 0 ? band : kInf;
   const int64_t W = w + 4;
-  Marcher m{order, W, std::vector<uint8_t>((h + 4) * W, 0), std::vector<double>((h + 4) * W, kInf),
-            std::vector<double>((h + 4) * W, kInf)};
+  // The grids and the heap's buckets are kept from one call to the next in the same thread
+  // (a planner calls this every few steps on grids of similar size): no allocation and no
+  // page faults in the common case. Grids above kKeepCells are given back after the call.
+  thread_local Marcher m;
+  thread_local RadixHeap heap;
+  const size_t cells = size_t(h + 4) * W;
+  m.order = order;
+  m.stride = W;
+  m.open.assign(cells, 0);
+  m.frozen.assign(cells, kInf);
+  m.tentative.assign(cells, kInf);
+  heap.clear();
   auto padded = [W](int64_t i, int w) { return (i / w + 2) * W + i % w + 2; };
   // The narrow band as a radix heap keyed by the float32 bits of the tentative value
   // (non-negative floats order like their bit patterns). Fast Marching is monotone — a value
   // computed from a frozen cell is never below it — which is all a radix heap needs; keys are
   // clamped to the last popped one against rounding. A cell may be pushed again with a
-  // smaller value; the stale entry is skipped when popped.
-  RadixHeap heap;
+  // smaller value; the stale entry is dropped or skipped (RadixHeap::pop).
   for (int64_t i = 0; i < n; ++i) {
     if (!domain[i]) continue;
     const int64_t p = padded(i, w);
@@ -122,9 +162,10 @@ int64_t fmm_distance(const uint8_t* domain, const uint8_t* sources, int h, int w
   }
   const int64_t stop = stop_cell >= 0 && stop_cell < n ? padded(stop_cell, w) : -1;
   int64_t count = 0;
-  while (!heap.empty()) {
-    const int64_t i = heap.pop();
-    if (!m.open[i]) continue;  // stale entry of a cell frozen earlier
+  for (;;) {
+    const int64_t i = heap.pop(m.open.data());
+    if (i < 0) break;
+    if (!m.open[i]) continue;  // stale entry of a cell frozen earlier, pushed to bucket 0
     const double t = m.tentative[i];
     if (t > limit) break;
     m.open[i] = 0;
@@ -139,6 +180,10 @@ int64_t fmm_distance(const uint8_t* domain, const uint8_t* sources, int h, int w
   }
   for (int r = 0; r < h; ++r)
     std::memcpy(out + int64_t(r) * w, &m.frozen[(r + 2) * W + 2], sizeof(double) * w);
+  if (cells > kKeepCells) {
+    m = Marcher{};
+    heap = RadixHeap{};
+  }
   return count;
 }
 

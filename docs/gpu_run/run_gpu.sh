@@ -53,6 +53,7 @@ speed() {  # the bare agent and collection scaling (laptop sizes), 1 -> 16 proce
   done
 }
 policy_devices() {  # paper-size collection on NC workers x 2 worlds, the workers' policy on the CPU, then CUDA
+  [ "${POLICY_S:-200}" = 0 ] && return
   for dev in cpu cuda; do
     timeout ${POLICY_S:-200} python $REPO/benchmarks/bench_collect.py --scaling ${NC:-15} --frames ${POLICY_FRAMES:-3000} --points 4096 \
       --map-size 240 --worlds 2 --policy-device $dev 2>&1 | grep -vE "Warning|warn\(" | tail -3 | tee $OUT/collect_$dev.txt
