@@ -40,6 +40,19 @@ inline bool nf_avx2_enabled() {
 #endif
 }
 
+// Whether the AVX-512 variants of some kernels run (chosen once, at run time): the AVX2 ones
+// run (nf_avx2_enabled()), the CPU has AVX-512 F, VL and BW, and the environment variable
+// NAVFUSION_NO_AVX512 is not set (the tests compare them with the AVX2 ones through it).
+inline bool nf_avx512_enabled() {
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(NF_FORCE_BASELINE)
+  static const bool on = nf_avx2_enabled() && __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512vl") &&
+                         __builtin_cpu_supports("avx512bw") && std::getenv("NAVFUSION_NO_AVX512") == nullptr;
+  return on;
+#else
+  return false;
+#endif
+}
+
 // Unused slots hold +inf coordinates, so a query may scan all slots without branching on
 // `count` (the distance to an unused slot is +inf).
 struct alignas(64) Chunk {
@@ -103,14 +116,22 @@ class BlockGrid {
     ch.id[s] = id;
   }
 
-  // Calls fn(chunk) for every chunk of the blocks that intersect the ball of radius r around
-  // p, in no particular order (fn sees whole chunks, unused slots at +inf). Two passes: the
-  // head chunks of the blocks are gathered first without branching on the (unpredictable)
-  // sphere test or emptiness, then the chunks are scanned with their lines requested a few
-  // chunks ahead. Each brick is looked up once and the per-axis gaps are computed once.
-  template <class Fn>
-  void for_each_chunk_in_radius(float px, float py, float pz, double r, Fn&& fn) const {
-    constexpr int kMaxSpan = 8;
+  // The head chunks of the blocks that intersect the ball of radius r around p (the first
+  // stage of for_each_chunk_in_radius), gathered without branching on the (unpredictable)
+  // sphere test or emptiness, each brick looked up once and the per-axis gaps computed once,
+  // and their lines requested. heads needs kMaxRadiusHeads entries. Returns their number, or -1
+  // when the ball spans more than 8 blocks along an axis (then for_each_chunk_in_radius walks
+  // it in general).
+  static constexpr int kMaxRadiusSpan = 8;
+  static constexpr int kMaxRadiusHeads = kMaxRadiusSpan * kMaxRadiusSpan * kMaxRadiusSpan + 64;
+  int gather_heads_in_radius(float px, float py, float pz, double r, int32_t* heads) const {
+#if defined(__x86_64__) && defined(__GNUC__)
+    if (nf_avx512_enabled()) {
+      const int n = gather_heads_avx512(px, py, pz, r, heads);
+      if (n >= 0) return n;
+    }
+#endif
+    constexpr int kMaxSpan = kMaxRadiusSpan;
     const double re = r + kEps, r2 = re * re;
     const double p[3] = {px, py, pz};
     int64_t lo[3], hi[3];
@@ -121,20 +142,13 @@ class BlockGrid {
     for (int a = 0; a < 3; ++a) {
       lo[a] = block_of(p[a] - re);
       hi[a] = block_of(p[a] + re);
-      if (hi[a] - lo[a] >= kMaxSpan) {  // a radius of many blocks: the general walk
-        auto limit = [r2] { return r2; };
-        visit(px, py, pz, r, limit, fn);
-        return;
-      }
+      if (hi[a] - lo[a] >= kMaxSpan) return -1;  // a radius of many blocks: the general walk
       for (int64_t k = lo[a]; k <= hi[a]; ++k) {
         const double g = axis_gap(p[a], k);
         g2[a][k - lo[a]] = g * g;
       }
     }
     const int m = kBrickSide - 1;
-    // At most kMaxSpan^3 heads; chains longer than one chunk are appended as they are met.
-    constexpr int kMaxHeads = kMaxSpan * kMaxSpan * kMaxSpan;
-    int32_t heads[kMaxHeads + 64];
     int n = 0;
     for (int64_t kx = lo[0] >> kBrickBits; kx <= hi[0] >> kBrickBits; ++kx) {
       const int64_t x0 = std::max(lo[0], kx * kBrickSide), x1 = std::min(hi[0], kx * kBrickSide + m);
@@ -162,20 +176,92 @@ class BlockGrid {
         }
       }
     }
-    constexpr int kAhead = 4;
-    for (int k = 0; k < std::min(n, kAhead); ++k) __builtin_prefetch(&chunks_.item(heads[k]));
+    for (int k = 0; k < n; ++k) __builtin_prefetch(&chunks_.item(heads[k]));
+    return n;
+  }
+
+#if defined(__x86_64__) && defined(__GNUC__)
+  // gather_heads_in_radius for AVX-512 machines, when the ball spans at most 4 blocks per axis
+  // (else -1): the set-up of radius_setup_avx2 (the same gaps), then per (x, y) column of
+  // blocks its up to 4 z slots at once: the column's 8 slots in each of the (at most 2) bricks
+  // the z range meets, the range's slots picked by one permute, the sphere test of the 4 in
+  // double lanes (gxy2 + gz2 <= r2: the same sums and set as the portable loop) and the kept
+  // heads compressed out. The bricks' slot rows come from the lookup cache (a missing brick:
+  // the empty row), so there is no branch on absence. Uses the lookup cache, so only from
+  // mutating callers, as candidates8_rows_avx2.
+  __attribute__((target("avx512f,avx512vl,avx512bw,avx2,popcnt"))) int gather_heads_avx512(float px, float py, float pz,
+                                                                                           double r, int32_t* heads) const {
+    const double re = r + kEps, r2 = re * re;
+    int64_t lo[3], hi[3];
+    double g2[3][kMaxRadiusSpan];
+    if (!radius_setup_avx2(px, py, pz, re, lo, hi, g2)) return -1;
+    const int nz = int(hi[2] - lo[2]) + 1, lz0 = int(lo[2]) & (kBrickSide - 1);
+    const __mmask8 zvalid = __mmask8((1u << nz) - 1);
+    // Lane t: z = lo + t; its slot is entry lz0 + t of the column in the first brick (< 8) or
+    // entry lz0 + t - 8 in the next one (vpermt2d's second source).
+    const __m128i zidx = _mm_add_epi32(_mm_set1_epi32(lz0), _mm_setr_epi32(0, 1, 2, 3));
+    const __m256d g2z = _mm256_loadu_pd(g2[2]);  // lanes >= nz are masked out below
+    const __m256d R2 = _mm256_set1_pd(r2);
+    const __m128i minus_one = _mm_set1_epi32(-1);
+    const int64_t off = int64_t(1) << 20, mask = (int64_t(1) << 21) - 1;  // as in pack()
+    const int64_t kz0 = ((lo[2] >> kBrickBits) + off) & mask, kz1 = ((hi[2] >> kBrickBits) + off) & mask;
+    int n = 0;
+    for (int64_t bx = lo[0]; bx <= hi[0]; ++bx) {
+      const int64_t kx = ((bx >> kBrickBits) + off) & mask;
+      const double gx2 = g2[0][bx - lo[0]];
+      for (int64_t by = lo[1]; by <= hi[1]; ++by) {
+        const int64_t kxy = kx << 42 | (((by >> kBrickBits) + off) & mask) << 21;
+        const int32_t* rowa = find_brick_row_cached(kxy | kz0);
+        const int32_t* rowb = find_brick_row_cached(kxy | kz1);
+        const int col = local_index(bx, by, 0);
+        const __m256i a = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(rowa + col));
+        const __m256i b = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(rowb + col));
+        const __m128i h = _mm256_castsi256_si128(_mm256_permutex2var_epi32(a, _mm256_castsi128_si256(zidx), b));
+        const __m256d gxy2 = _mm256_set1_pd(gx2 + g2[1][by - lo[1]]);
+        const __mmask8 in = _mm256_cmp_pd_mask(_mm256_add_pd(gxy2, g2z), R2, _CMP_LE_OQ);
+        const __mmask8 keep = in & zvalid & _mm_cmpgt_epi32_mask(h, minus_one);
+        _mm_mask_compressstoreu_epi32(heads + n, keep, h);
+        n += __builtin_popcount(unsigned(keep));
+      }
+    }
+    for (int k = 0; k < n; ++k) __builtin_prefetch(&chunks_.item(heads[k]));
+    return n;
+  }
+#endif
+
+  // The second stage: calls fn(chunk) for the n gathered head chunks (heads: room for
+  // kMaxRadiusHeads) and the rest of their chains, the chains' further chunks requested as
+  // they are met.
+  template <class Fn>
+  void scan_heads(int32_t* heads, int n, Fn&& fn) const {
     for (int k = 0; k < n; ++k) {
-      if (k + kAhead < n) __builtin_prefetch(&chunks_.item(heads[k + kAhead]));
       const Chunk& ch = chunks_.item(heads[k]);
       fn(ch);
       if (ch.next >= 0) {
-        if (n < kMaxHeads + 64) {
+        if (n < kMaxRadiusHeads) {
+          __builtin_prefetch(&chunks_.item(ch.next));
           heads[n++] = ch.next;
         } else {
           scan_chain(ch.next, fn);  // a pathological pile of chunks: walk it in place
         }
       }
     }
+  }
+
+  // Calls fn(chunk) for every chunk of the blocks that intersect the ball of radius r around
+  // p, in no particular order (fn sees whole chunks, unused slots at +inf): the two stages
+  // above, or the general walk for a ball of many blocks.
+  template <class Fn>
+  void for_each_chunk_in_radius(float px, float py, float pz, double r, Fn&& fn) const {
+    int32_t heads[kMaxRadiusHeads];
+    const int n = gather_heads_in_radius(px, py, pz, r, heads);
+    if (n < 0) {
+      const double re = r + kEps, r2 = re * re;
+      auto limit = [r2] { return r2; };
+      visit(px, py, pz, r, limit, fn);
+      return;
+    }
+    scan_heads(heads, n, fn);
   }
 
   // Calls fn(chunk) for the chunks of the point's own block first, then of the other blocks

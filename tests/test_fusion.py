@@ -455,7 +455,7 @@ np.savez(sys.argv[1], **out)
 """
 
 
-def test_avx2_and_baseline_kernels_build_the_same_map(tmp_path):
+def test_avx512_avx2_and_baseline_kernels_build_the_same_map(tmp_path):
     # The AVX2 kernels (chosen at run time where the CPU has them) and the baseline SSE2 ones
     # (what a machine without AVX2 runs; NAVFUSION_NO_AVX2 selects them here) give the same
     # positions, links and probabilities bit for bit, and consistency up to float summation
@@ -467,14 +467,21 @@ def test_avx2_and_baseline_kernels_build_the_same_map(tmp_path):
     script = tmp_path / "run.py"
     script.write_text(_BASELINE_SCRIPT)
     results = {}
-    for label, extra in (("default", {}), ("baseline", {"NAVFUSION_NO_AVX2": "1"})):
-        env = {k: v for k, v in os.environ.items() if k != "NAVFUSION_NO_AVX2"}
+    for label, extra in (("default", {}), ("baseline", {"NAVFUSION_NO_AVX2": "1"}),
+                         ("no_avx512", {"NAVFUSION_NO_AVX512": "1"})):
+        env = {k: v for k, v in os.environ.items() if k not in ("NAVFUSION_NO_AVX2", "NAVFUSION_NO_AVX512")}
         env.update(extra)
         path = tmp_path / f"{label}.npz"
         subprocess.run([sys.executable, str(script), str(path), here], check=True, env=env, cwd=here)
         with np.load(path) as f:
             results[label] = {k: f[k] for k in f.files}
     a, b = results["default"], results["baseline"]
+    # The AVX-512 kernels (where the CPU has them; NAVFUSION_NO_AVX512 selects the AVX2 ones
+    # instead) give the same map as the AVX2 ones bit for bit, consistency included.
+    c = results["no_avx512"]
+    assert a.keys() == c.keys()
+    for key in a:
+        np.testing.assert_array_equal(a[key], c[key])
     assert a.keys() == b.keys()
     assert all(a[k].all() for k in a if k.startswith("refused_"))  # and so, by the loop below, b
     for key in a:
