@@ -453,6 +453,48 @@ __attribute__((target("avx2"))) void scan_rows_avx2(const BlockGrid& grid, const
   }
 }
 
+// scan_rows_avx2 for AVX-512 machines (256-bit registers only): a chunk's 3 keys are formed by
+// one two-source permute (index in the low half of each 64-bit lane, d2 bits in the high
+// half) and folded into the minimum by one masked unsigned 64-bit minimum (lane 3 left out).
+// The same keys and minimum.
+__attribute__((target("avx512f,avx512vl,avx2"))) inline void scan_chunk_avx512(const Chunk& ch, __m128 PX, __m128 PY,
+                                                                               __m128 PZ, __m256i idx, __m256i& best) {
+  const __m128 dx = _mm_sub_ps(_mm_loadu_ps(ch.x), PX);
+  const __m128 dy = _mm_sub_ps(_mm_loadu_ps(ch.y), PY);
+  const __m128 zr = _mm_loadu_ps(ch.y + Chunk::kCapacity - 1);  // y2 z0 z1 z2
+  const __m128 dz = _mm_sub_ps(_mm_shuffle_ps(zr, zr, _MM_SHUFFLE(0, 3, 2, 1)), PZ);
+  const __m128 d2 = _mm_add_ps(_mm_add_ps(_mm_mul_ps(dx, dx), _mm_mul_ps(dy, dy)), _mm_mul_ps(dz, dz));
+  const __m256i ids = _mm256_castsi128_si256(_mm_loadu_si128(reinterpret_cast<const __m128i*>(ch.id)));
+  const __m256i key = _mm256_permutex2var_epi32(ids, idx, _mm256_castsi128_si256(_mm_castps_si128(d2)));
+  best = _mm256_mask_min_epu64(best, 0x7, best, key);
+}
+
+__attribute__((target("avx512f,avx512vl,avx2"))) void scan_rows_avx512(const BlockGrid& grid, const Chunk* const (*heads)[8],
+                                                                      const float* points, int m, float merge2,
+                                                                      int32_t* best_out, float* d2_out) {
+  const __m256i idx = _mm256_setr_epi32(0, 8, 1, 9, 2, 10, 3, 11);
+  uint32_t none_bits;
+  std::memcpy(&none_bits, &merge2, sizeof none_bits);
+  const int64_t none = int64_t(uint64_t(none_bits) << 32);
+  for (int b = 0; b < m; ++b) {
+    const float* p = points + b * 3;
+    const __m128 PX = _mm_set1_ps(p[0]), PY = _mm_set1_ps(p[1]), PZ = _mm_set1_ps(p[2]);
+    __m256i best = _mm256_set1_epi64x(none);
+    for (int c = 0; c < 8; ++c) scan_chunk_avx512(*heads[b][c], PX, PY, PZ, idx, best);
+    for (int c = 0; c < 8; ++c)
+      for (int32_t h = heads[b][c]->next; h >= 0; h = grid.chunk(h).next)
+        scan_chunk_avx512(grid.chunk(h), PX, PY, PZ, idx, best);
+    const __m128i m2 = _mm_min_epu64(_mm256_castsi256_si128(best), _mm256_extracti128_si256(best, 1));
+    const uint64_t key = uint64_t(_mm_cvtsi128_si64(_mm_min_epu64(m2, _mm_unpackhi_epi64(m2, m2))));
+    const bool found = key != uint64_t(none);
+    const uint32_t bits = uint32_t(key >> 32);
+    float best_d2;
+    std::memcpy(&best_d2, &bits, sizeof best_d2);
+    best_out[b] = found ? int32_t(uint32_t(key)) : -1;
+    d2_out[b] = found ? best_d2 : merge2;
+  }
+}
+
 // The probability rows' range check and sums (PointMap::validate) for AVX2 machines, in one
 // pass: per row its chunks of 8 classes (the tail masked: zeros pass the checks and add 0),
 // every value tested against [0, vmax] (NaN fails) and summed in lane_sum's 8 lanes and
@@ -765,6 +807,10 @@ void PointMap::nearest_stored(const float* points, int64_t n, int32_t* best_out,
         __builtin_prefetch(heads[b][c]);
       }
 #ifdef NF_HAVE_AVX2_KL
+    if (nf_avx512_enabled()) {
+      scan_rows_avx512(grid_, heads, points + base * 3, m, merge2_, best_out + base, d2_out + base);
+      continue;
+    }
     if (use_avx2()) {
       scan_rows_avx2(grid_, heads, points + base * 3, m, merge2_, best_out + base, d2_out + base);
       continue;
