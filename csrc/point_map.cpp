@@ -1155,11 +1155,19 @@ void PointMap::refresh_consistency() {
   }
   int32_t* out = stale_.data();
   size_t count = 0;
+  // The link rows stream in page by page (32 KB each), requested kAhead rows ahead (the
+  // hardware prefetcher stops at every 4 KB boundary); the next page's first rows near the
+  // end of a page.
+  constexpr int64_t kAhead = 64;
   for (int64_t base = 0; base < P; base += RowStore<int32_t>::kRows) {
     const int32_t* L = links_.row(base);
     const uint8_t* F = &flags_[base];
     const int64_t rows = std::min<int64_t>(RowStore<int32_t>::kRows, P - base);
+    const int64_t next_base = base + int64_t(RowStore<int32_t>::kRows);
+    const int32_t* next_page = next_base < P ? links_.row(next_base) : L;
     for (int64_t r = 0; r < rows; ++r) {
+      if ((r & 1) == 0)  // two rows a cache line
+        __builtin_prefetch(r + kAhead < rows ? L + (r + kAhead) * kOctants : next_page + (r + kAhead - rows) * kOctants);
       // The links in pairs (4 loads instead of 8: the loop is bound by loads), each split by
       // sign-extending moves and shifts.
       const int32_t* l = L + r * kOctants;
