@@ -1161,7 +1161,7 @@ void PointMap::refresh_consistency() {
   constexpr int64_t kAhead = 64;
   for (int64_t base = 0; base < P; base += RowStore<int32_t>::kRows) {
     const int32_t* L = links_.row(base);
-    const uint8_t* F = &flags_[base];
+    uint8_t* F = &flags_[base];
     const int64_t rows = std::min<int64_t>(RowStore<int32_t>::kRows, P - base);
     const int64_t next_base = base + int64_t(RowStore<int32_t>::kRows);
     const int32_t* next_page = next_base < P ? links_.row(next_base) : L;
@@ -1181,6 +1181,9 @@ void PointMap::refresh_consistency() {
       out[count] = int32_t(base + r);
       count += stale != 0;
     }
+    // Every point with flags is stale (so in the list): the flags are cleared here, a page at a
+    // time, instead of point by point from the dirty lists (scattered writes).
+    std::memset(F, 0, size_t(rows));
   }
   PROF(1);
   kl_rows_any(probs_, qlogp_, links_, stale_.data(), count, M_, consistency_);
@@ -1188,8 +1191,6 @@ void PointMap::refresh_consistency() {
 #ifdef NF_PROFILE
   g_n[2] += count;
 #endif
-  for (int32_t i : dirty_probs_) flags_[i] = 0;
-  for (int32_t i : dirty_links_) flags_[i] = 0;
   dirty_probs_.clear();
   dirty_links_.clear();
 }
