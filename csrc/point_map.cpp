@@ -236,7 +236,7 @@ __attribute__((target("avx2"))) inline __m256 fast_log8(__m256 x) {
 // (zeros: they add 0 to the self term and give finite padding that the KL multiplies by 0).
 __attribute__((target("avx2"))) void log_rows_avx2(const RowStore<float>& probs, RowStore<int16_t>& qlogp,
                                                    const int32_t* idx, size_t n, int M) {
-  constexpr size_t kAhead = 4;
+  constexpr size_t kAhead = 8;  // the rows are scattered: requested 8 rows ahead (4: 7 % slower)
   const int W = qlogp.width();
   const int nch = (M + 7) / 8, tail = M % 8;
   alignas(32) int32_t mask_bits[8];
