@@ -495,6 +495,53 @@ __attribute__((target("avx512f,avx512vl,avx2"))) void scan_rows_avx512(const Blo
   }
 }
 
+// The link search's view of a chunk for AVX2 machines (view_chunk's values: the same float
+// operations), appended to the candidates at n: the slots in range and not the new point
+// itself (id `self`), in slot order, each field's kept lanes moved to the front by one byte
+// shuffle and stored whole (the candidates have room for n + 4). Returns how many were kept.
+alignas(16) constexpr uint8_t kKeepShuffle[8][16] = {
+    {0x80, 0x80, 0x80, 0x80, 0x80, 0x80, 0x80, 0x80, 0x80, 0x80, 0x80, 0x80, 0x80, 0x80, 0x80, 0x80},
+    {0, 1, 2, 3, 0x80, 0x80, 0x80, 0x80, 0x80, 0x80, 0x80, 0x80, 0x80, 0x80, 0x80, 0x80},
+    {4, 5, 6, 7, 0x80, 0x80, 0x80, 0x80, 0x80, 0x80, 0x80, 0x80, 0x80, 0x80, 0x80, 0x80},
+    {0, 1, 2, 3, 4, 5, 6, 7, 0x80, 0x80, 0x80, 0x80, 0x80, 0x80, 0x80, 0x80},
+    {8, 9, 10, 11, 0x80, 0x80, 0x80, 0x80, 0x80, 0x80, 0x80, 0x80, 0x80, 0x80, 0x80, 0x80},
+    {0, 1, 2, 3, 8, 9, 10, 11, 0x80, 0x80, 0x80, 0x80, 0x80, 0x80, 0x80, 0x80},
+    {4, 5, 6, 7, 8, 9, 10, 11, 0x80, 0x80, 0x80, 0x80, 0x80, 0x80, 0x80, 0x80},
+    {0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 0x80, 0x80, 0x80, 0x80},
+};
+__attribute__((target("avx2"))) inline void put_kept(void* dst, __m128i v, __m128i shuffle) {
+  _mm_storeu_si128(reinterpret_cast<__m128i*>(dst), _mm_shuffle_epi8(v, shuffle));
+}
+__attribute__((target("avx2"))) inline unsigned view_chunk_append_avx2(const Chunk& ch, float px, float py, float pz,
+                                                                        float lo2, float hi2, __m128i self,
+                                                                        PointMap::Candidates& C, size_t n) {
+  const __m128 PX = _mm_set1_ps(px), PY = _mm_set1_ps(py), PZ = _mm_set1_ps(pz);
+  const __m128 X = _mm_loadu_ps(ch.x), Y = _mm_loadu_ps(ch.y);
+  const __m128 zr = _mm_loadu_ps(ch.y + Chunk::kCapacity - 1);  // y2 z0 z1 z2
+  const __m128 Z = _mm_shuffle_ps(zr, zr, _MM_SHUFFLE(0, 3, 2, 1));
+  const __m128 dx = _mm_sub_ps(X, PX), dy = _mm_sub_ps(Y, PY), dz = _mm_sub_ps(Z, PZ);
+  const __m128 d2 = _mm_add_ps(_mm_add_ps(_mm_mul_ps(dx, dx), _mm_mul_ps(dy, dy)), _mm_mul_ps(dz, dz));
+  const __m128i ids = _mm_loadu_si128(reinterpret_cast<const __m128i*>(ch.id));
+  const __m128 in = _mm_and_ps(_mm_cmpge_ps(d2, _mm_set1_ps(lo2)), _mm_cmple_ps(d2, _mm_set1_ps(hi2)));
+  const unsigned keep = unsigned(_mm_movemask_ps(_mm_andnot_ps(_mm_castsi128_ps(_mm_cmpeq_epi32(ids, self)), in))) & 7u;
+  auto code = [](__m128 mx, __m128 my, __m128 mz) {
+    return _mm_or_si128(_mm_or_si128(_mm_and_si128(_mm_castps_si128(mx), _mm_set1_epi32(4)),
+                                     _mm_and_si128(_mm_castps_si128(my), _mm_set1_epi32(2))),
+                        _mm_and_si128(_mm_castps_si128(mz), _mm_set1_epi32(1)));
+  };
+  const __m128i o = code(_mm_cmpge_ps(X, PX), _mm_cmpge_ps(Y, PY), _mm_cmpge_ps(Z, PZ));
+  const __m128i oj = code(_mm_cmple_ps(X, PX), _mm_cmple_ps(Y, PY), _mm_cmple_ps(Z, PZ));
+  const __m128i sh = _mm_load_si128(reinterpret_cast<const __m128i*>(kKeepShuffle[keep]));
+  put_kept(&C.j[n], ids, sh);
+  put_kept(&C.d2[n], _mm_castps_si128(d2), sh);
+  put_kept(&C.qx[n], _mm_castps_si128(X), sh);
+  put_kept(&C.qy[n], _mm_castps_si128(Y), sh);
+  put_kept(&C.qz[n], _mm_castps_si128(Z), sh);
+  put_kept(&C.o[n], o, sh);
+  put_kept(&C.oj[n], oj, sh);
+  return unsigned(__builtin_popcount(keep));
+}
+
 // The probability rows' range check and sums (PointMap::validate) for AVX2 machines, in one
 // pass: per row its chunks of 8 classes (the tail masked: zeros pass the checks and add 0),
 // every value tested against [0, vmax] (NaN fails) and summed in lane_sum's 8 lanes and
@@ -1068,45 +1115,58 @@ void PointMap::link_new_points(int32_t first, int32_t end) {
     // Stages, so that the scattered reads of many neighbours are in flight together:
     // 1. the points in the link range, from the chunks, without branching per slot: the
     //    distances and both octants of a chunk's 3 slots in SSE registers (lane 3 ignored),
-    //    each slot written as a candidate and kept (n advances) only when in range and not i;
+    //    each slot written as a candidate and kept (n advances) only when in range and not i
+    //    (AVX2: the kept slots of a chunk moved to the front of each field's register by one
+    //    shuffle and stored whole, 7 stores a chunk instead of 21);
     size_t n = 0;
-    SlotView v;
-    grid_.for_each_chunk_in_radius(px, py, pz, cfg_.link_radius_max, [&](const Chunk& ch) {
-      view_chunk(ch, px, py, pz, link_lo2_, link_hi2_, v);
-      if (cand_.size() < n + Chunk::kCapacity) cand_.resize(2 * (n + Chunk::kCapacity));
-      for (int s = 0; s < Chunk::kCapacity; ++s) {
-        Candidate& c = cand_[n];
-        c.j = ch.id[s];
-        c.d2 = v.d2[s];
-        c.qx = ch.x[s];
-        c.qy = ch.y[s];
-        c.qz = ch.z[s];
-        // Octant of the slot seen from i (coordinates >= i's) and of i seen from the slot (<=).
-        c.o = v.o[s];
-        c.oj = v.oj[s];
-        n += ((v.in_range >> s) & 1) & unsigned(ch.id[s] != i);
-      }
-    });
+    Candidates& C = cand_;
+#ifdef NF_HAVE_AVX2_KL
+    if (use_avx2()) {
+      const __m128i self = _mm_set1_epi32(i);
+      grid_.for_each_chunk_in_radius(px, py, pz, cfg_.link_radius_max, [&](const Chunk& ch) {
+        if (C.capacity() < n + 4) C.grow(2 * (n + 4));
+        n += view_chunk_append_avx2(ch, px, py, pz, link_lo2_, link_hi2_, self, C, n);
+      });
+    } else
+#endif
+    {
+      SlotView v;
+      grid_.for_each_chunk_in_radius(px, py, pz, cfg_.link_radius_max, [&](const Chunk& ch) {
+        view_chunk(ch, px, py, pz, link_lo2_, link_hi2_, v);
+        if (C.capacity() < n + 4) C.grow(2 * (n + 4));
+        for (int s = 0; s < Chunk::kCapacity; ++s) {
+          C.j[n] = ch.id[s];
+          C.d2[n] = v.d2[s];
+          C.qx[n] = ch.x[s];
+          C.qy[n] = ch.y[s];
+          C.qz[n] = ch.z[s];
+          // Octant of the slot seen from i (coordinates >= i's) and of i seen from the slot (<=).
+          C.o[n] = v.o[s];
+          C.oj[n] = v.oj[s];
+          n += ((v.in_range >> s) & 1) & unsigned(ch.id[s] != i);
+        }
+      });
+    }
     // 2. i's own links: per octant the minimum of (d2, index) as one 64-bit key (d2 >= 0
     //    orders like its bits), without branches; the old neighbours' link rows are requested;
     uint64_t own_key[kOctants];
     std::fill(own_key, own_key + kOctants, ~uint64_t(0));
     for (size_t k = 0; k < n; ++k) {
-      const Candidate& c = cand_[k];
       uint32_t bits;
-      std::memcpy(&bits, &c.d2, sizeof bits);
-      const uint64_t key = uint64_t(bits) << 32 | uint32_t(c.j);
-      own_key[c.o] = key < own_key[c.o] ? key : own_key[c.o];
-      if (c.j < first) __builtin_prefetch(links_.row(c.j) + c.oj);
+      std::memcpy(&bits, &C.d2[k], sizeof bits);
+      const uint64_t key = uint64_t(bits) << 32 | uint32_t(C.j[k]);
+      const int o = C.o[k];
+      own_key[o] = key < own_key[o] ? key : own_key[o];
+      if (C.j[k] < first) __builtin_prefetch(links_.row(C.j[k]) + C.oj[k]);
     }
     int32_t own[kOctants];
     for (int o = 0; o < kOctants; ++o) own[o] = own_key[o] == ~uint64_t(0) ? -1 : int32_t(uint32_t(own_key[o]));
     // 3. each old neighbour's link in i's octant, whose position is requested;
     for (size_t k = 0; k < n; ++k) {
-      Candidate& c = cand_[k];
-      if (c.j >= first) continue;
-      c.cur = links_.row(c.j)[c.oj];
-      if (c.cur >= 0) __builtin_prefetch(xyz_.row(c.cur));
+      if (C.j[k] >= first) continue;
+      const int32_t cur = links_.row(C.j[k])[C.oj[k]];
+      C.cur[k] = cur;
+      if (cur >= 0) __builtin_prefetch(xyz_.row(cur));
     }
     // 4. is i nearer to the old neighbour j than that link (ties: the lower index)? Without
     //    branching on the answer (a coin toss): the link is always written back, and j is
@@ -1115,15 +1175,16 @@ void PointMap::link_new_points(int32_t first, int32_t end) {
     dirty_links_.resize(nd + n);
     int32_t* dl = dirty_links_.data();
     for (size_t k = 0; k < n; ++k) {
-      const Candidate& c = cand_[k];
-      if (c.j >= first) continue;
-      const int32_t cur = c.cur;
+      const int32_t j = C.j[k];
+      if (j >= first) continue;
+      const int32_t cur = C.cur[k];
       const float* pk = xyz_.row(cur < 0 ? 0 : cur);
-      const float cur_d2 = dist2(c.qx, c.qy, c.qz, pk[0], pk[1], pk[2]);
-      const bool better = (cur < 0) | (c.d2 < cur_d2) | ((c.d2 == cur_d2) & (i < cur));
-      links_.row(c.j)[c.oj] = better ? i : cur;
-      uint8_t& f = flags_[c.j];
-      dl[nd] = c.j;
+      const float cur_d2 = dist2(C.qx[k], C.qy[k], C.qz[k], pk[0], pk[1], pk[2]);
+      const float d2 = C.d2[k];
+      const bool better = (cur < 0) | (d2 < cur_d2) | ((d2 == cur_d2) & (i < cur));
+      links_.row(j)[C.oj[k]] = better ? i : cur;
+      uint8_t& f = flags_[j];
+      dl[nd] = j;
       nd += better & !(f & kLinksChanged);
       f |= better ? kLinksChanged : 0;
     }
@@ -1293,7 +1354,7 @@ size_t PointMap::nbytes() const {
   const size_t scratch = (stale_.capacity() + target_.capacity() + call_head_.capacity() +
                           call_next_.capacity() + call_bucket_.capacity()) * sizeof(int32_t) +
                          (target_d2_.capacity() + inv_sum_.capacity() + row_.capacity()) * sizeof(float) +
-                         changed_.capacity() + cand_.capacity() * sizeof(Candidate);
+                         changed_.capacity() + cand_.nbytes();
   return xyz_.nbytes() + probs_.nbytes() + qlogp_.nbytes() + links_.nbytes() +
          consistency_.nbytes() + flags_.nbytes() +
          (dirty_probs_.capacity() + dirty_links_.capacity()) * sizeof(int32_t) +

@@ -116,6 +116,20 @@ class PointMap {
   size_t nbytes() const;
   void clear();
 
+  // Scratch of link_new_points() (public only for the kernels in point_map.cpp): the neighbours
+  // of one new point in its link range, by field (the AVX2 path writes a chunk's kept slots to
+  // each with one shuffle and one store).
+  struct Candidates {
+    std::vector<int32_t> j, o, oj, cur;  // o / oj: octant of j seen from the new point / of it from j
+    std::vector<float> d2, qx, qy, qz;   // cur: j's link in octant oj
+    size_t capacity() const { return j.size(); }
+    void grow(size_t n) {
+      for (auto* v : {&j, &o, &oj, &cur}) v->resize(n);
+      for (auto* v : {&d2, &qx, &qy, &qz}) v->resize(n);
+    }
+    size_t nbytes() const { return 8 * j.capacity() * sizeof(int32_t); }
+  };
+
  private:
   // Throws InputError for bad input; fills inv_sum[r] = 1 / (sum of row r) when given.
   void validate(const float* points, const float* probs, int64_t n, float* inv_sum = nullptr) const;
@@ -142,14 +156,7 @@ class PointMap {
   std::vector<int32_t> dirty_probs_, dirty_links_;
   std::vector<int32_t> stale_;    // scratch of refresh_consistency
   std::vector<uint8_t> changed_;  // scratch of refresh_consistency
-  // Scratch of link_new_points(): the neighbours of one new point in its link range.
-  struct Candidate {
-    int32_t j;
-    float d2, qx, qy, qz;
-    int o, oj;    // octant of j seen from the new point, and of the new point seen from j
-    int32_t cur;  // j's link in octant oj
-  };
-  std::vector<Candidate> cand_;
+  Candidates cand_;
   // Scratch of integrate(): per row the fuse target (or -1) and its d2.
   std::vector<int32_t> target_;
   std::vector<float> target_d2_;
