@@ -46,7 +46,7 @@ train() {  # $1: seconds
 speed() {  # the bare agent and collection scaling (laptop sizes), 1 -> 16 processes
   lscpu | grep -E "^(Model name|Thread|Core|Socket|CPU\(s\)|L3)" | tee $OUT/lscpu.txt
   timeout ${AGENT_S:-100} python $REPO/benchmarks/agent_scaling.py --workers ${AGENT_K:-1,16} --episodes 3 | tee $OUT/agent_scaling.txt
-  for mode in sync async; do  # async: each worker's batch as soon as it is ready
+  for mode in ${SCALING_MODES:-sync async}; do  # async: each worker's batch as soon as it is ready
     flag=""; [ $mode = async ] && flag=--async
     timeout ${SCALING_S:-200} python $REPO/benchmarks/bench_collect.py --scaling ${SCALING:-1,16} --frames ${SCALING_FRAMES:-2400} $flag 2>&1 \
       | grep -vE "Warning|warn\(" | tail -4 | tee $OUT/collect_scaling_$mode.txt
