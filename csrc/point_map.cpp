@@ -424,6 +424,17 @@ __attribute__((target("avx2"))) inline void scan_chunk_avx2(const Chunk& ch, __m
   best = _mm256_blendv_epi8(best, key, _mm256_cmpgt_epi64(best, key));
 }
 
+// A row's minimum key (d2 bits << 32 | index; `none` when no stored point is nearer than the
+// merge radius) as the nearest index (-1: none) and its squared distance (merge2: none).
+inline void store_nearest(uint64_t key, int64_t none, float merge2, int32_t& best, float& d2) {
+  const bool found = key != uint64_t(none);
+  const uint32_t bits = uint32_t(key >> 32);
+  float best_d2;
+  std::memcpy(&best_d2, &bits, sizeof best_d2);
+  best = found ? int32_t(uint32_t(key)) : -1;
+  d2 = found ? best_d2 : merge2;
+}
+
 __attribute__((target("avx2"))) void scan_rows_avx2(const BlockGrid& grid, const Chunk* const (*heads)[8],
                                                     const float* points, int m, float merge2, int32_t* best_out,
                                                     float* d2_out) {
@@ -443,13 +454,7 @@ __attribute__((target("avx2"))) void scan_rows_avx2(const BlockGrid& grid, const
     const __m128i m2 = _mm_blendv_epi8(a, c2, _mm_cmpgt_epi64(a, c2));
     const __m128i m1 = _mm_unpackhi_epi64(m2, m2);
     const __m128i mm = _mm_blendv_epi8(m2, m1, _mm_cmpgt_epi64(m2, m1));
-    const uint64_t key = uint64_t(_mm_cvtsi128_si64(mm));
-    const bool found = key != uint64_t(none);
-    const uint32_t bits = uint32_t(key >> 32);
-    float best_d2;
-    std::memcpy(&best_d2, &bits, sizeof best_d2);
-    best_out[b] = found ? int32_t(uint32_t(key)) : -1;
-    d2_out[b] = found ? best_d2 : merge2;
+    store_nearest(uint64_t(_mm_cvtsi128_si64(mm)), none, merge2, best_out[b], d2_out[b]);
   }
 }
 
@@ -485,13 +490,8 @@ __attribute__((target("avx512f,avx512vl,avx2"))) void scan_rows_avx512(const Blo
       for (int32_t h = heads[b][c]->next; h >= 0; h = grid.chunk(h).next)
         scan_chunk_avx512(grid.chunk(h), PX, PY, PZ, idx, best);
     const __m128i m2 = _mm_min_epu64(_mm256_castsi256_si128(best), _mm256_extracti128_si256(best, 1));
-    const uint64_t key = uint64_t(_mm_cvtsi128_si64(_mm_min_epu64(m2, _mm_unpackhi_epi64(m2, m2))));
-    const bool found = key != uint64_t(none);
-    const uint32_t bits = uint32_t(key >> 32);
-    float best_d2;
-    std::memcpy(&best_d2, &bits, sizeof best_d2);
-    best_out[b] = found ? int32_t(uint32_t(key)) : -1;
-    d2_out[b] = found ? best_d2 : merge2;
+    store_nearest(uint64_t(_mm_cvtsi128_si64(_mm_min_epu64(m2, _mm_unpackhi_epi64(m2, m2)))), none, merge2,
+                  best_out[b], d2_out[b]);
   }
 }
 
