@@ -46,9 +46,10 @@ train() {  # $1: seconds
 speed() {  # the bare agent and collection scaling (laptop sizes), 1 -> 16 processes
   lscpu | grep -E "^(Model name|Thread|Core|Socket|CPU\(s\)|L3)" | tee $OUT/lscpu.txt
   timeout ${AGENT_S:-100} python $REPO/benchmarks/agent_scaling.py --workers ${AGENT_K:-1,16} --episodes 3 | tee $OUT/agent_scaling.txt
+  # SCALING_S must cover the 16 workers' start-up (~140 s there) and both runs: 110 s did not.
   for mode in ${SCALING_MODES:-sync async}; do  # async: each worker's batch as soon as it is ready
     flag=""; [ $mode = async ] && flag=--async
-    timeout ${SCALING_S:-200} python $REPO/benchmarks/bench_collect.py --scaling ${SCALING:-1,16} --frames ${SCALING_FRAMES:-2400} $flag 2>&1 \
+    timeout ${SCALING_S:-330} python $REPO/benchmarks/bench_collect.py --scaling ${SCALING:-1,16} --frames ${SCALING_FRAMES:-2400} $flag 2>&1 \
       | grep -vE "Warning|warn\(" | tail -4 | tee $OUT/collect_scaling_$mode.txt
   done
 }
@@ -80,7 +81,7 @@ elif [ "${PHASE:-1}" = 3 ]; then
 elif [ "${PHASE:-1}" = 1 ]; then
   # One core: the bare agent pipeline (corners, noisy predictor), the per-core reference.
   timeout 60 python $REPO/benchmarks/agent_scaling.py --workers 1 --episodes 4
-  timeout ${SCALING_S:-200} python $REPO/benchmarks/bench_collect.py --scaling ${SCALING:-1,16} --frames 2400 2>&1 \
+  timeout ${SCALING_S:-330} python $REPO/benchmarks/bench_collect.py --scaling ${SCALING:-1,16} --frames 2400 2>&1 \
     | grep -vE "Warning|warn\(" | tail -4
   rm -rf /tmp/train
   train ${TRAIN_S:-300}
