@@ -2,7 +2,7 @@
 # Ray starts locally.
 backend: ray
 num_collectors: 2
-sync: true
+sync: true                # as in process.yaml: false = each batch is one actor's decisions_per_batch
 decisions_per_batch: 64
 total_frames: 40000
 policy_device: cpu
