@@ -81,6 +81,7 @@ def collector_steps_per_s(env_cfg: dict, frames: int, backend: str = "direct", n
     heads = make_heads(env.num_categories, env.num_explore_actions, env.num_identify_actions)
     env.close()
     per_batch = decisions_per_batch or 8 * (num_collectors if sync else 1) * env_cfg["num_worlds"]
+    t_start = time.perf_counter()
     collector = make_collector({"backend": backend, "num_collectors": num_collectors, "sync": sync,
                                 "decisions_per_batch": per_batch, "policy_device": policy_device},
                                env_cfg, make_policy(heads))
@@ -88,7 +89,7 @@ def collector_steps_per_s(env_cfg: dict, frames: int, backend: str = "direct", n
     try:
         for data in collector:
             if t0 is None:
-                t0 = time.perf_counter()
+                t0 = time.perf_counter()  # the workers' start-up and first batch end here
                 continue
             steps += int(data["next", "low_level_steps"].sum())
             if steps >= frames:
@@ -96,7 +97,7 @@ def collector_steps_per_s(env_cfg: dict, frames: int, backend: str = "direct", n
     finally:
         collector.shutdown()
     elapsed = time.perf_counter() - t0
-    return {"frames": steps, "seconds": elapsed, "steps_per_s": steps / elapsed}
+    return {"frames": steps, "seconds": elapsed, "steps_per_s": steps / elapsed, "startup_s": t0 - t_start}
 
 
 def compare(frames: int = 1500, points: int = 1024, map_size: int = 60, split: str = "val",
@@ -121,10 +122,12 @@ def scaling(ks, frames_per_worker: int = 600, points: int = 1024, map_size: int 
         cfg = env_config(points, map_size, num_worlds=num_worlds, split="train")
         r = collector_steps_per_s(cfg, frames_per_worker * k, backend="process", num_collectors=k,
                                   policy_device=policy_device, sync=sync)
-        rows.append({"k": k, "steps_per_s": r["steps_per_s"], "per_worker": r["steps_per_s"] / k})
+        rows.append({"k": k, "steps_per_s": r["steps_per_s"], "per_worker": r["steps_per_s"] / k,
+                     "startup_s": r["startup_s"]})
         base = rows[0]["per_worker"]
         print(f"k={k:3d}  {r['steps_per_s']:8.1f} steps/s  {r['steps_per_s'] / k:6.1f} per worker  "
-              f"efficiency {r['steps_per_s'] / k / base:5.2f}  ({'sync' if sync else 'async'})", flush=True)
+              f"efficiency {r['steps_per_s'] / k / base:5.2f}  ({'sync' if sync else 'async'}; "
+              f"start-up and first batch {r['startup_s']:.1f} s)", flush=True)
     return rows
 
 
