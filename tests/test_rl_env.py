@@ -177,6 +177,12 @@ def test_downsample_map_is_a_block_max():
     ref = np.array([[[window[c, 3 * r:3 * r + 3, 3 * q:3 * q + 3].max() for q in range(4)] for r in range(4)]
                     for c in range(3)])
     np.testing.assert_array_equal(out, ref)
+    for size in (1, 2, 3, 6):
+        np.testing.assert_array_equal(downsample_map(window, size),
+                                      window.reshape(3, size, 12 // size, size, 12 // size).max(axis=(2, 4)))
+    full = rng.random((23, 240, 240)).astype(np.float32)
+    np.testing.assert_array_equal(downsample_map(full, 60), full.reshape(23, 60, 4, 60, 4).max(axis=(2, 4)))
+    assert downsample_map(full, 60).dtype == np.float32 and downsample_map(full, 60).flags.c_contiguous
     assert downsample_map(window, 12) is window
     with pytest.raises(ValueError, match="dividing"):
         downsample_map(window, 5)
