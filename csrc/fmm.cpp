@@ -65,17 +65,14 @@ class RadixHeap {
   void clear() {
     for (auto& b : buckets_) b.clear();
     last_ = 0;
-    size_ = 0;
     nonempty_ = 0;
   }
-  bool empty() const { return size_ == 0; }
   void push(float key, int32_t cell) {
     uint32_t k = bits(key);
     if (k < last_) k = last_;
     const int b = bucket(k);
     buckets_[b].push_back({k, cell});
     nonempty_ |= uint64_t(1) << b;
-    ++size_;
   }
   // The next entry whose cell is still open (-1 once none is left). Entries of cells frozen
   // meanwhile are dropped as their bucket is redistributed: the others keep their keys and
@@ -93,7 +90,6 @@ class RadixHeap {
         lo = std::min(lo, e.first);
         from[live++] = e;
       }
-      size_ -= from.size() - live;
       from.resize(live);
       nonempty_ &= ~(uint64_t(1) << b);
       if (live == 0) continue;
@@ -109,7 +105,6 @@ class RadixHeap {
     const int32_t cell = zero.back().second;
     zero.pop_back();
     if (zero.empty()) nonempty_ &= ~uint64_t(1);
-    --size_;
     return cell;
   }
 
@@ -122,7 +117,6 @@ class RadixHeap {
   int bucket(uint32_t k) const { return k == last_ ? 0 : 32 - __builtin_clz(k ^ last_); }
   std::vector<std::pair<uint32_t, int32_t>> buckets_[33];
   uint32_t last_ = 0;
-  size_t size_ = 0;
   uint64_t nonempty_ = 0;  // bit b: bucket b holds an entry
 };
 

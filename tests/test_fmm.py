@@ -76,6 +76,25 @@ def test_band_and_stop_at_cut_the_march_without_changing_what_they_keep():
     assert kept.sum() < np.isfinite(full).sum()
 
 
+def test_a_solve_does_not_depend_on_the_ones_before():
+    # The solver keeps its grids and heap between calls (in each thread) and gives back grids
+    # above 4M cells: a field must be the same whatever was solved before it.
+    rng = np.random.default_rng(3)
+    domain = rng.random((70, 90)) > 0.2
+    sources = np.zeros_like(domain)
+    sources[35, 45] = domain[35, 45] = True
+    first = fmm.distance(domain, sources, stop_at=(5, 5), stop_margin=3.0)
+    big = np.ones((2100, 2100), bool)
+    big_src = np.zeros_like(big)
+    big_src[0, 0] = True
+    fmm.distance(big, big_src, band=40.0)  # above 4M cells: its grids are given back
+    other = rng.random((130, 40)) > 0.3
+    other_src = np.zeros_like(other)
+    other_src[0, 0] = other[0, 0] = True
+    fmm.distance(other, other_src, band=25.0)  # the band leaves entries and a high key behind
+    np.testing.assert_array_equal(fmm.distance(domain, sources, stop_at=(5, 5), stop_margin=3.0), first)
+
+
 def test_bad_input():
     domain, sources = random_grid(0, shape=(10, 10))
     with pytest.raises(TypeError, match="bool"):

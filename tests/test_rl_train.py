@@ -19,10 +19,9 @@ from hydra import compose, initialize_config_dir  # noqa: E402
 
 from navfusion._conf import conf_dir  # noqa: E402
 from navfusion.rl.checkpoint import load_checkpoint, save_checkpoint  # noqa: E402
-from navfusion.rl.env import make_env, run_episodes  # noqa: E402
+from navfusion.rl.env import HEADS, make_env, run_episodes  # noqa: E402
 from navfusion.rl.learned import make_learned_agent  # noqa: E402
 from navfusion.rl.networks import ModelConfig, make_heads, make_policy, value_layer  # noqa: E402
-from navfusion.rl.env import HEADS  # noqa: E402
 from navfusion.rl.train import drop_hidden, make_collector, make_losses, train  # noqa: E402
 
 TINY = ["collector=direct", "env.num_worlds=2", "env.map_size=60", "env.world.width=64", "env.world.height=48",
