@@ -16,6 +16,10 @@
 #            CPU and then on CUDA (collect_cpu.txt, collect_cuda.txt; POLICY_S seconds each).
 #   PHASE=5  PHASE=3's speed measurements without training (the bare agent and collection
 #            scaling, synchronous and asynchronous), then PHASE=4.
+#   PHASE=6  collection scaling 1 -> 16 workers, asynchronous, with each worker's start-up
+#            traced (NAVFUSION_TRACE_STARTUP=1: startup_trace.txt), then the one-core
+#            comparison of the direct collector with the plain agent loop at paper sizes
+#            (collect_vs_peer_paper.txt).
 # Results land in $OUT (the device tool's output folder).
 # Before (on the development machine; .device/ is not in git): the cp312 wheels, ~20 MB,
 #   python3.12 -m pip wheel --no-deps -w .device/wheels .            # navfusion, from this tree
@@ -61,7 +65,14 @@ policy_devices() {  # paper-size collection on NC workers x 2 worlds, the worker
   done
 }
 
-if [ "${PHASE:-1}" = 5 ]; then
+if [ "${PHASE:-1}" = 6 ]; then
+  lscpu | grep -E "^(Model name|Thread|Core|Socket|CPU\(s\)|L3)" | tee $OUT/lscpu.txt
+  NAVFUSION_TRACE_STARTUP=1 timeout ${SCALING_S:-330} python $REPO/benchmarks/bench_collect.py --scaling ${SCALING:-1,16} \
+    --frames ${SCALING_FRAMES:-2400} --async 2>&1 | grep -vE "Warning|warn\(" > $OUT/startup_trace.txt
+  grep -E "^k=" $OUT/startup_trace.txt | tee $OUT/collect_scaling_async.txt
+  timeout ${COMPARE_S:-150} python $REPO/benchmarks/bench_collect.py --points 4096 --map-size 240 --frames ${COMPARE_FRAMES:-1500} 2>&1 \
+    | grep -vE "Warning|warn\(" | tail -4 | tee $OUT/collect_vs_peer_paper.txt
+elif [ "${PHASE:-1}" = 5 ]; then
   speed
   policy_devices
 elif [ "${PHASE:-1}" = 4 ]; then

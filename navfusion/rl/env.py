@@ -32,6 +32,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass, fields
 import math
+import os
+import sys
+import time
 
 import numpy as np
 import torch
@@ -197,6 +200,8 @@ class NavMacroEnv(EnvBase):
         self._entry = np.zeros(num_worlds, np.int64)      # schedule entry being played
         self._decisions = np.zeros(num_worlds, np.int64)  # decision steps in this episode
         self._next_entry = np.zeros(num_worlds, np.int64)
+        self._houses = [worker * num_worlds + i for i in range(num_worlds)]  # first house offsets
+        self._reset_once = False
         self._make_specs()
         self._set_seed(seed)
 
@@ -261,6 +266,11 @@ class NavMacroEnv(EnvBase):
         for i in np.flatnonzero(mask):
             self._start_episode(int(i))
             self._observe(int(i))
+        if not self._reset_once:
+            self._reset_once = True
+            if os.environ.get("NAVFUSION_TRACE_STARTUP") == "1":  # see rl.train.make_worker_env
+                print(f"[navfusion start-up {time.time():.2f}] env of houses {self._houses}: first reset done",
+                      file=sys.stderr, flush=True)
         out = self._observation_td()
         zeros = torch.zeros((N, 1))
         out.update({"low_level_steps": torch.zeros((N, 1), dtype=torch.int64),

@@ -115,6 +115,7 @@ def train(cfg) -> dict:
     probe.close()
     # Collection runs the policy next to the envs (CPU); updates run on `device`.
     collect_heads = heads if device.type == "cpu" else copy.deepcopy(heads).to("cpu")
+    _trace_startup("trainer: starting the collector")
     collector = make_collector(cfg["collector"], env_cfg, make_policy(collect_heads))
     print(f"collector ready after {time.perf_counter() - t_start:.1f} s", file=sys.stderr, flush=True)
 
@@ -268,11 +269,21 @@ def make_collector(collector_cfg: dict, env_cfg: dict, policy):
 
 def make_worker_env(env_cfg: dict, worker: int, num_workers: int):
     """A collector worker's env: one thread for numpy and torch (the workers share the cores),
-    its own houses and its own torch seed for the policy's samples."""
+    its own houses and its own torch seed for the policy's samples. With the environment
+    variable NAVFUSION_TRACE_STARTUP=1 each worker prints when it gets here and when its env
+    is built (wall-clock seconds, to line up with the trainer's own prints)."""
     os.environ["OPENBLAS_NUM_THREADS"] = "1"
+    _trace_startup(f"worker {worker}: building its env")
     torch.set_num_threads(1)
     torch.manual_seed(int(env_cfg.get("seed", 0)) * 1009 + worker)
-    return make_env(env_cfg, worker=worker, num_workers=num_workers)
+    env = make_env(env_cfg, worker=worker, num_workers=num_workers)
+    _trace_startup(f"worker {worker}: env built")
+    return env
+
+
+def _trace_startup(what: str) -> None:
+    if os.environ.get("NAVFUSION_TRACE_STARTUP") == "1":
+        print(f"[navfusion start-up {time.time():.2f}] {what}", file=sys.stderr, flush=True)
 
 
 def evaluate(heads, env_cfg: dict, eval_cfg: dict, seed: int, device) -> list[dict]:
