@@ -268,7 +268,7 @@ class NavMacroEnv(EnvBase):
             self._observe(int(i))
         if not self._reset_once:
             self._reset_once = True
-            if os.environ.get("NAVFUSION_TRACE_STARTUP") == "1":  # see rl.train.make_worker_env
+            if os.environ.get("NAVFUSION_TRACE_STARTUP") == "1":  # see rl.collect.make_worker_env
                 print(f"[navfusion start-up {time.time():.2f}] env of houses {self._houses}: first reset done",
                       file=sys.stderr, flush=True)
         out = self._observation_td()

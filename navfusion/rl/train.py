@@ -23,7 +23,6 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # small numpy matmuls slow d
 from collections import deque  # noqa: E402
 import copy  # noqa: E402
 import csv  # noqa: E402
-from functools import partial  # noqa: E402
 import math  # noqa: E402
 from pathlib import Path  # noqa: E402
 import sys  # noqa: E402
@@ -35,7 +34,6 @@ import torch  # noqa: E402
 
 with warnings.catch_warnings():
     warnings.simplefilter("ignore", DeprecationWarning)  # torchrl's import-time notices
-    from torchrl.collectors import Collector
     from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
     from torchrl.data.replay_buffers.samplers import SamplerWithoutReplacement
     from torchrl.objectives import ClipPPOLoss
@@ -43,6 +41,7 @@ with warnings.catch_warnings():
     from torchrl.record.loggers import get_logger
 
 from navfusion.rl.checkpoint import load_checkpoint, save_checkpoint, set_rng_state  # noqa: E402
+from navfusion.rl.collect import make_collector, trace_startup  # noqa: E402,F401 (make_collector: public here too)
 from navfusion.rl.env import EPISODE_METRICS, HEADS, make_env, run_episodes  # noqa: E402
 from navfusion.rl.networks import ModelConfig, make_heads, make_policy, value_layer  # noqa: E402
 
@@ -115,7 +114,7 @@ def train(cfg) -> dict:
     probe.close()
     # Collection runs the policy next to the envs (CPU); updates run on `device`.
     collect_heads = heads if device.type == "cpu" else copy.deepcopy(heads).to("cpu")
-    _trace_startup("trainer: starting the collector")
+    trace_startup("trainer: starting the collector")
     collector = make_collector(cfg["collector"], env_cfg, make_policy(collect_heads))
     print(f"collector ready after {time.perf_counter() - t_start:.1f} s", file=sys.stderr, flush=True)
 
@@ -230,62 +229,6 @@ def train(cfg) -> dict:
 
 
 # -------------------------------------------------------------------- the parts
-def make_collector(collector_cfg: dict, env_cfg: dict, policy):
-    """The TorchRL Collector of `collector_cfg` (backend direct | process | ray)."""
-    backend = collector_cfg["backend"]
-    if backend not in ("direct", "process", "ray"):
-        raise ValueError(f"collector.backend={backend!r} is unknown; expected 'direct', 'process' or 'ray'")
-    workers = 1 if backend == "direct" else int(collector_cfg["num_collectors"])
-    per_batch, worlds = int(collector_cfg["decisions_per_batch"]), int(env_cfg["num_worlds"])
-    sync = backend == "direct" or bool(collector_cfg.get("sync", True))
-    # A synchronous batch is split over the workers; an asynchronous one is one worker's.
-    share = workers * worlds if sync else worlds
-    if workers < 1 or per_batch < 1 or per_batch % share:
-        raise ValueError(f"collector.decisions_per_batch={per_batch} must be a positive multiple of "
-                         + (f"num_collectors x env.num_worlds = {workers} x {worlds}" if sync else
-                            f"env.num_worlds = {worlds} (sync=false: each batch is one worker's)"))
-    kwargs = dict(frames_per_batch=per_batch, total_frames=-1, policy_device=collector_cfg["policy_device"],
-                  env_device="cpu", storing_device="cpu", auto_register_policy_transforms=False, trust_policy=True)
-    if backend == "direct":
-        return Collector(partial(make_env, env_cfg), policy, backend="direct", **kwargs)
-    factories = [partial(make_worker_env, env_cfg, w, workers) for w in range(workers)]
-    if backend == "process":
-        return Collector(factories, policy, backend="process", sync=sync, **kwargs)
-    import ray
-
-    rc = collector_cfg.get("ray") or {}
-    if not ray.is_initialized():
-        init = {"address": rc["address"]} if rc.get("address") else {"num_cpus": rc.get("num_cpus")}
-        ray.init(include_dashboard=False, log_to_driver=False,
-                 runtime_env={"env_vars": {"OPENBLAS_NUM_THREADS": "1"}}, **init)
-    remote = {"num_cpus": float(rc.get("actor_cpus", 1)), "memory": int(float(rc.get("actor_memory_gb", 1.0)) * 2**30)}
-    inner = {k: kwargs.pop(k) for k in ("auto_register_policy_transforms", "trust_policy")}
-    kwargs["total_frames"] = 2**62  # RayCollector stops at once on -1 ("endless" elsewhere)
-    collector = Collector(factories, policy, backend="ray", sync=sync,
-                          backend_options={"remote_configs": remote, "collector_kwargs": inner}, **kwargs)
-    collector.update_policy_weights_(policy)  # Ray's weight sync starts with a first explicit push
-    return collector
-
-
-def make_worker_env(env_cfg: dict, worker: int, num_workers: int):
-    """A collector worker's env: one thread for numpy and torch (the workers share the cores),
-    its own houses and its own torch seed for the policy's samples. With the environment
-    variable NAVFUSION_TRACE_STARTUP=1 each worker prints when it gets here and when its env
-    is built (wall-clock seconds, to line up with the trainer's own prints)."""
-    os.environ["OPENBLAS_NUM_THREADS"] = "1"
-    _trace_startup(f"worker {worker}: building its env")
-    torch.set_num_threads(1)
-    torch.manual_seed(int(env_cfg.get("seed", 0)) * 1009 + worker)
-    env = make_env(env_cfg, worker=worker, num_workers=num_workers)
-    _trace_startup(f"worker {worker}: env built")
-    return env
-
-
-def _trace_startup(what: str) -> None:
-    if os.environ.get("NAVFUSION_TRACE_STARTUP") == "1":
-        print(f"[navfusion start-up {time.time():.2f}] {what}", file=sys.stderr, flush=True)
-
-
 def evaluate(heads, env_cfg: dict, eval_cfg: dict, seed: int, device) -> list[dict]:
     """Greedy episodes on one world of the eval split (the same episodes every time). One
     torch thread meanwhile: batch-of-one forward passes are fastest on one (and up to ~50x

@@ -1,0 +1,118 @@
+"""The TorchRL collector of a training run: in-process, in worker processes or on Ray.
+
+    make_collector({"backend": "process", "num_collectors": 16, "sync": False,
+                    "decisions_per_batch": 60, "policy_device": "cuda"}, env_cfg, policy)
+
+Each worker process builds its own `NavMacroEnv` (`make_worker_env`: its share of the houses,
+one thread) from the plain env config, so nothing but that config and the policy's structure
+travels to it.
+
+Worker start-up. TorchRL starts the workers one after the other, and a spawned child imports
+the parent's main module before it reads the rest of its start-up message (~40 KB: the policy's
+structure, queues, the env factory). Where a pipe holds less than that message (on the GPU
+machine, as measured there), each start waits for the child's imports of torch, torchrl and
+navfusion, so 16 workers started in ~125 s, 7.8 s apart. `make_collector` therefore hides the
+main module while it starts process workers: the children read their message at once and
+import in parallel. The workers need nothing from the main module: the env factory and the
+policy's classes live in navfusion modules (which is also why this is a module of its own —
+`python -m navfusion.rl.train` makes that module `__main__`).
+
+Set NAVFUSION_TRACE_STARTUP=1 to see when each worker starts building its env, has built it,
+and has done its first reset (wall-clock seconds on stderr).
+"""
+from __future__ import annotations
+
+import contextlib
+from functools import partial
+import os
+import sys
+import time
+import warnings
+
+import torch
+
+with warnings.catch_warnings():
+    warnings.simplefilter("ignore", DeprecationWarning)  # torchrl's import-time notices
+    from torchrl.collectors import Collector
+
+from navfusion.rl.env import make_env
+
+BACKENDS = ("direct", "process", "ray")
+
+
+def make_collector(collector_cfg: dict, env_cfg: dict, policy):
+    """The TorchRL Collector of `collector_cfg` (backend direct | process | ray).
+
+    collector_cfg: backend, num_collectors (process, ray), sync (process, ray; default True),
+    decisions_per_batch, policy_device, ray (ray: address, num_cpus, actor_cpus,
+    actor_memory_gb). A synchronous batch is split over the workers; an asynchronous one is
+    one worker's, as soon as it is ready."""
+    backend = collector_cfg["backend"]
+    if backend not in BACKENDS:
+        raise ValueError(f"collector.backend={backend!r} is unknown; expected 'direct', 'process' or 'ray'")
+    workers = 1 if backend == "direct" else int(collector_cfg["num_collectors"])
+    per_batch, worlds = int(collector_cfg["decisions_per_batch"]), int(env_cfg["num_worlds"])
+    sync = backend == "direct" or bool(collector_cfg.get("sync", True))
+    share = workers * worlds if sync else worlds
+    if workers < 1 or per_batch < 1 or per_batch % share:
+        raise ValueError(f"collector.decisions_per_batch={per_batch} must be a positive multiple of "
+                         + (f"num_collectors x env.num_worlds = {workers} x {worlds}" if sync else
+                            f"env.num_worlds = {worlds} (sync=false: each batch is one worker's)"))
+    kwargs = dict(frames_per_batch=per_batch, total_frames=-1, policy_device=collector_cfg["policy_device"],
+                  env_device="cpu", storing_device="cpu", auto_register_policy_transforms=False, trust_policy=True)
+    if backend == "direct":
+        return Collector(partial(make_env, env_cfg), policy, backend="direct", **kwargs)
+    factories = [partial(make_worker_env, env_cfg, w, workers) for w in range(workers)]
+    if backend == "process":
+        with _main_module_hidden():
+            return Collector(factories, policy, backend="process", sync=sync, **kwargs)
+    import ray
+
+    rc = collector_cfg.get("ray") or {}
+    if not ray.is_initialized():
+        init = {"address": rc["address"]} if rc.get("address") else {"num_cpus": rc.get("num_cpus")}
+        ray.init(include_dashboard=False, log_to_driver=False,
+                 runtime_env={"env_vars": {"OPENBLAS_NUM_THREADS": "1"}}, **init)
+    remote = {"num_cpus": float(rc.get("actor_cpus", 1)), "memory": int(float(rc.get("actor_memory_gb", 1.0)) * 2**30)}
+    inner = {k: kwargs.pop(k) for k in ("auto_register_policy_transforms", "trust_policy")}
+    kwargs["total_frames"] = 2**62  # RayCollector stops at once on -1 ("endless" elsewhere)
+    collector = Collector(factories, policy, backend="ray", sync=sync,
+                          backend_options={"remote_configs": remote, "collector_kwargs": inner}, **kwargs)
+    collector.update_policy_weights_(policy)  # Ray's weight sync starts with a first explicit push
+    return collector
+
+
+def make_worker_env(env_cfg: dict, worker: int, num_workers: int):
+    """A collector worker's env: one thread for numpy and torch (the workers share the cores),
+    its own houses and its own torch seed for the policy's samples."""
+    os.environ["OPENBLAS_NUM_THREADS"] = "1"
+    trace_startup(f"worker {worker}: building its env")
+    torch.set_num_threads(1)
+    torch.manual_seed(int(env_cfg.get("seed", 0)) * 1009 + worker)
+    env = make_env(env_cfg, worker=worker, num_workers=num_workers)
+    trace_startup(f"worker {worker}: env built")
+    return env
+
+
+def trace_startup(what: str) -> None:
+    """Print `what` with the wall-clock time to stderr when NAVFUSION_TRACE_STARTUP=1."""
+    if os.environ.get("NAVFUSION_TRACE_STARTUP") == "1":
+        print(f"[navfusion start-up {time.time():.2f}] {what}", file=sys.stderr, flush=True)
+
+
+@contextlib.contextmanager
+def _main_module_hidden():
+    """Spawned children started meanwhile do not import the parent's main module (see the
+    module docstring); it is restored afterwards, also on errors."""
+    main = sys.modules.get("__main__")
+    saved = {k: main.__dict__[k] for k in ("__spec__", "__file__") if main is not None and k in main.__dict__}
+    try:
+        if main is not None:
+            main.__dict__.pop("__file__", None)
+            main.__spec__ = None
+        yield
+    finally:
+        if main is not None:
+            main.__dict__.update(saved)
+            if "__spec__" not in saved:
+                main.__dict__.pop("__spec__", None)
