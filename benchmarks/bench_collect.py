@@ -38,10 +38,12 @@ from navfusion.rl.train import make_collector  # noqa: E402
 from navfusion.sim.world import ObjectNavWorld  # noqa: E402
 
 
-def env_config(points: int = 1024, map_size: int = 60, num_worlds: int = 1, split: str = "val") -> dict:
+def env_config(points: int = 1024, map_size: int = 60, num_worlds: int = 1, split: str = "val",
+               map_dtype: str = "uint8") -> dict:
     return {"world": {"split": split, "width": 160, "height": 120, "predictor": "noisy", "max_steps": 500,
                       "episodes_per_house": 50},
-            "agent": {"observation_points": points}, "num_worlds": num_worlds, "map_size": map_size, "seed": 0}
+            "agent": {"observation_points": points}, "num_worlds": num_worlds, "map_size": map_size,
+            "map_dtype": map_dtype, "seed": 0}
 
 
 def peer_steps_per_s(env_cfg: dict, frames: int) -> dict:
@@ -59,7 +61,7 @@ def peer_steps_per_s(env_cfg: dict, frames: int) -> dict:
         done, decision = False, 0
         while not done:
             if agent.step % cfg.decision_interval == 0:
-                policy_inputs(agent, env.map_size, decision_seed(entry, decision))
+                policy_inputs(agent, env.map_size, decision_seed(entry, decision), env.map_dtype)
                 agent.decide(explore_action=int(rng.integers(env.num_explore_actions)),
                              identify_action=int(rng.integers(env.num_identify_actions)))
                 decision += 1
@@ -101,11 +103,11 @@ def collector_steps_per_s(env_cfg: dict, frames: int, backend: str = "direct", n
 
 
 def compare(frames: int = 1500, points: int = 1024, map_size: int = 60, split: str = "val",
-            process: bool = False) -> dict:
+            process: bool = False, map_dtype: str = "uint8") -> dict:
     """The direct collector against the peer on one core; with `process`, also a process
     collector with one worker (the same env in a worker process, the policy there too)."""
     torch.set_num_threads(1)  # per core: the policy's forward passes on the same core
-    cfg = env_config(points, map_size, split=split)
+    cfg = env_config(points, map_size, split=split, map_dtype=map_dtype)
     peer = peer_steps_per_s(cfg, frames)
     coll = collector_steps_per_s(cfg, frames)
     out = {"collector_steps_per_s": coll["steps_per_s"], "peer_steps_per_s": peer["steps_per_s"],
@@ -116,10 +118,10 @@ def compare(frames: int = 1500, points: int = 1024, map_size: int = 60, split: s
 
 
 def scaling(ks, frames_per_worker: int = 600, points: int = 1024, map_size: int = 60,
-            policy_device: str = "cpu", num_worlds: int = 1, sync: bool = True) -> list[dict]:
+            policy_device: str = "cpu", num_worlds: int = 1, sync: bool = True, map_dtype: str = "uint8") -> list[dict]:
     rows = []
     for k in ks:
-        cfg = env_config(points, map_size, num_worlds=num_worlds, split="train")
+        cfg = env_config(points, map_size, num_worlds=num_worlds, split="train", map_dtype=map_dtype)
         r = collector_steps_per_s(cfg, frames_per_worker * k, backend="process", num_collectors=k,
                                   policy_device=policy_device, sync=sync)
         rows.append({"k": k, "steps_per_s": r["steps_per_s"], "per_worker": r["steps_per_s"] / k,
@@ -144,6 +146,7 @@ def main() -> None:
     p.add_argument("--frames", type=int, default=1500, help="low-level steps timed per measurement")
     p.add_argument("--points", type=int, default=1024, help="observation points")
     p.add_argument("--map-size", type=int, default=60, help="side of the policy's map")
+    p.add_argument("--map-dtype", default="uint8", choices=("uint8", "float32"), help="the policy map's dtype")
     p.add_argument("--scaling", type=str, default=None, help="comma-separated worker counts, e.g. 1,2,4,8,16")
     p.add_argument("--policy-device", default="cpu", help="where the workers run the policy (scaling only)")
     p.add_argument("--worlds", type=int, default=1, help="worlds per worker (scaling only)")
@@ -154,9 +157,9 @@ def main() -> None:
     args = p.parse_args()
     if args.scaling:
         scaling([int(k) for k in args.scaling.split(",")], max(args.frames // 2, 200), args.points, args.map_size,
-                args.policy_device, args.worlds, args.sync)
+                args.policy_device, args.worlds, args.sync, args.map_dtype)
         return
-    r = compare(args.frames, args.points, args.map_size, args.split, args.process)
+    r = compare(args.frames, args.points, args.map_size, args.split, args.process, args.map_dtype)
     if args.process:
         print(f"collector (process, 1 worker): {r['process_steps_per_s']:.1f} low-level steps/s")
     print(f"collector (direct, 1 thread): {r['collector_steps_per_s']:.1f} low-level steps/s\n"

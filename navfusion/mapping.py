@@ -241,24 +241,40 @@ class SemanticMap2D:
         return np.asarray(rc) + np.asarray(origin)
 
     # ------------------------------------------------------------------ views
-    def local_window(self, agent_xy, out: np.ndarray | None = None) -> np.ndarray:
-        """(2 + M, L, L) float32 world-aligned crop of the full map around the agent (L =
-        local_size, origin `local_origin(agent_xy)`), zeros outside the full map. `out`, if
-        given, must be a C-contiguous float32 array of that shape and is filled and returned."""
+    def local_window(self, agent_xy, out: np.ndarray | None = None, dtype=np.float32) -> np.ndarray:
+        """(2 + M, L, L) world-aligned crop of the full map around the agent (L = local_size,
+        origin `local_origin(agent_xy)`), zeros outside the full map and where nothing was seen.
+
+        dtype: float32 (the values) or uint8 (round(255 * value), every channel lies in [0, 1]:
+        the policies' map at a quarter of the bytes). `out`, if given, must be a C-contiguous
+        array of that shape and dtype and is filled and returned."""
+        dtype = np.dtype(dtype)
+        if dtype not in (np.float32, np.uint8):
+            raise ValueError(f"dtype must be float32 or uint8, got {dtype}")
         L = self.config.local_size
         shape = (self._full.shape[0], L, L)
         if out is None:
-            out = np.zeros(shape, dtype=np.float32)
+            out = np.zeros(shape, dtype=dtype)
         else:
-            if not isinstance(out, np.ndarray) or out.shape != shape or out.dtype != np.float32:
-                raise ValueError(f"out must be a float32 array of shape {shape}, got "
+            if (not isinstance(out, np.ndarray) or out.shape != shape or out.dtype != dtype
+                    or not out.flags.c_contiguous):
+                raise ValueError(f"out must be a C-contiguous {dtype} array of shape {shape}, got "
                                  f"{getattr(out, 'dtype', type(out))} {getattr(out, 'shape', '')}")
-            out.fill(0.0)
+            out.fill(0)
+        if self._bounds is None:  # nothing seen yet
+            return out
+        # Only the cells ever updated (`_bounds`) can be non-zero.
         r0, c0 = self.local_origin(agent_xy)
-        fr0, fr1 = max(r0, 0), min(r0 + L, self._n)
-        fc0, fc1 = max(c0, 0), min(c0 + L, self._n)
+        b0, b1, b2, b3 = self._bounds
+        fr0, fr1 = max(r0, b0), min(r0 + L, b1)
+        fc0, fc1 = max(c0, b2), min(c0 + L, b3)
         if fr0 < fr1 and fc0 < fc1:
-            out[:, fr0 - r0:fr1 - r0, fc0 - c0:fc1 - c0] = self._full[:, fr0:fr1, fc0:fc1]
+            src = self._full[:, fr0:fr1, fc0:fc1]
+            dst = out[:, fr0 - r0:fr1 - r0, fc0 - c0:fc1 - c0]
+            if dtype == np.uint8:
+                np.copyto(dst, np.rint(src * np.float32(255.0)), casting="unsafe")
+            else:
+                dst[...] = src
         return out
 
     def category_cells(self, category: int, threshold: float) -> np.ndarray:

@@ -307,6 +307,27 @@ def test_local_window_is_centred_and_padded(smap):
         smap.local_window((0, 0), out=np.zeros((2, 240, 240), np.float32))
 
 
+def test_local_window_as_bytes_is_the_rounded_values(smap):
+    sem = background()
+    sem[:, 60:100, 1], sem[:, 60:100, M] = 0.7, 0.3  # a category value that is not a byte step
+    smap.update(wall_depth(2.02), sem, camera_to_world(0, 0, 0, CH), (0, 0, 0))
+    assert smap.local_window((0.0, 0.0)).any()
+    for xy in ((0.0, 0.0), (3.0, -11.0), (-30.0, 40.0)):  # centred, off-centre, outside the map
+        values = smap.local_window(xy)
+        window = smap.local_window(xy, dtype=np.uint8)
+        assert window.dtype == np.uint8 and window.shape == values.shape
+        np.testing.assert_array_equal(window, np.rint(values * np.float32(255)).astype(np.uint8))
+        out = np.full_like(window, 9)
+        assert smap.local_window(xy, out=out, dtype=np.uint8) is out
+        np.testing.assert_array_equal(out, window)
+    centred = smap.local_window((0, 0), dtype=np.uint8)
+    assert centred.max() == 255 and np.isin(np.rint(0.7 * 255), centred)
+    with pytest.raises(ValueError, match="out must be"):
+        smap.local_window((0, 0), out=np.zeros((2 + M, 240, 240), np.float32), dtype=np.uint8)
+    with pytest.raises(ValueError, match="dtype must be"):
+        smap.local_window((0, 0), dtype=np.int16)
+
+
 def test_traversable_is_the_inflated_obstacle_map(cfg):
     rng = np.random.default_rng(3)
     smap = SemanticMap2D(cfg)

@@ -149,9 +149,23 @@ def test_release_preset_env_has_8_goals_and_11_thresholds():
     e.close()
 
 
+def test_byte_map_is_the_rounded_float_map():
+    a, b = make_env(tiny_env_cfg()), make_env(tiny_env_cfg(map_dtype="float32"))
+    assert a.observation_spec["map"].dtype == torch.uint8 and b.observation_spec["map"].dtype == torch.float32
+    ta, tb = a.reset(), b.reset()
+    action = a.action_spec.zero()
+    for _ in range(2):  # after a decision step the maps hold something
+        ta, tb = a.step(ta.update(action))["next"], b.step(tb.update(action))["next"]
+    assert tb["map"].max() > 0
+    torch.testing.assert_close(ta["map"], torch.round(tb["map"] * 255).to(torch.uint8), rtol=0, atol=0)
+    a.close(), b.close()
+
+
 def test_bad_env_configs_raise():
     with pytest.raises(ValueError, match="map_size"):
         make_env(tiny_env_cfg(map_size=70))
+    with pytest.raises(ValueError, match="map_dtype"):
+        make_env(tiny_env_cfg(map_dtype="float16"))
     with pytest.raises(ValueError, match="unknown env config keys"):
         make_env(tiny_env_cfg(num_world=2))
     with pytest.raises(ValueError, match="unknown AgentConfig keys"):
@@ -226,9 +240,14 @@ def test_policy_writes_both_heads(env):
         lp = heads[h]["actor"].get_dist(out).log_prob(a)
         assert torch.allclose(lp, out[h, "action_log_prob"])
         assert heads[h]["critic"](out.clone())[h, "state_value"].shape == (2, 1)
+    # the map encoder reads a byte map as value = byte / 255
+    assert td["map"].dtype == torch.uint8
+    encoder = MapEncoder(td["map"].shape[1], 32)
+    m = torch.randint(0, 256, (2, *td["map"].shape[1:]), dtype=torch.uint8)
+    assert torch.allclose(encoder(m), encoder(m.float() / 255), atol=1e-6)
     # the identification head does not look at the map
     td2 = td.clone()
-    td2["map"] = torch.rand_like(td2["map"])
+    td2["map"] = torch.randint_like(td2["map"], 256)
     assert torch.equal(heads["identify"]["critic"](td.clone())["identify", "state_value"],
                        heads["identify"]["critic"](td2)["identify", "state_value"])
     with pytest.raises(ValueError, match="num_explore_actions"):

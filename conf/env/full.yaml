@@ -2,6 +2,7 @@
 # collector; for a GPU machine with many cores (collector=process).
 num_worlds: 8
 map_size: 240
+map_dtype: uint8     # the policy map as round(255 * value); float32: the values
 seed: ${seed}
 goal_set: corners4
 threshold_set: paper

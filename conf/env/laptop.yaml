@@ -2,6 +2,7 @@
 # default) at 160x120, 1024 observation points, the 240x240 local map max-pooled to 60x60.
 num_worlds: 1
 map_size: 60
+map_dtype: uint8     # the policy map as round(255 * value); float32: the values
 seed: ${seed}
 goal_set: corners4        # set by the preset
 threshold_set: paper      # set by the preset

@@ -16,8 +16,9 @@
 #            CPU and then on CUDA (collect_cpu.txt, collect_cuda.txt; POLICY_S seconds each).
 #   PHASE=5  PHASE=3's speed measurements without training (the bare agent and collection
 #            scaling, synchronous and asynchronous), then PHASE=4.
-#   PHASE=7  the pipe capacity, PHASE=6's traced scaling, PHASE=4 (NC workers), then
-#            asynchronous paper-preset training for ASYNC_S seconds (metrics_async.csv).
+#   PHASE=7  the pipe capacity, PHASE=6's traced scaling, asynchronous paper-preset training
+#            for ASYNC_S seconds (metrics_async.csv), PHASE=4 (NC workers), then PHASE=6's
+#            paper-size one-core comparison.
 #   PHASE=6  collection scaling 1 -> 16 workers, asynchronous, with each worker's start-up
 #            traced (NAVFUSION_TRACE_STARTUP=1: startup_trace.txt), then the one-core
 #            comparison of the direct collector with the plain agent loop at paper sizes
@@ -80,11 +81,13 @@ if [ "${PHASE:-1}" = 7 ]; then
   lscpu | grep -E "^(Model name|Thread|Core|Socket|CPU\(s\)|L3)" | tee $OUT/lscpu.txt
   pipe_check
   traced_scaling
-  policy_devices
   rm -rf /tmp/train
   NAVFUSION_TRACE_STARTUP=1 train ${ASYNC_S:-200} collector.sync=false collector.decisions_per_batch=${ASYNC_DPB:-60}
   cp /tmp/train/metrics.csv $OUT/metrics_async.csv 2>/dev/null
   rm -f $OUT/metrics.csv
+  policy_devices
+  timeout ${COMPARE_S:-150} python $REPO/benchmarks/bench_collect.py --points 4096 --map-size 240 --frames ${COMPARE_FRAMES:-1500} 2>&1 \
+    | grep -vE "Warning|warn\(" | tail -4 | tee $OUT/collect_vs_peer_paper.txt
 elif [ "${PHASE:-1}" = 6 ]; then
   lscpu | grep -E "^(Model name|Thread|Core|Socket|CPU\(s\)|L3)" | tee $OUT/lscpu.txt
   traced_scaling

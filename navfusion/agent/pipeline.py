@@ -199,12 +199,13 @@ class ObjectNavAgent:
         return int(out.action)
 
     # ----------------------------------------------------------- observations
-    def policy_observation(self, seed: int = 0) -> dict:
+    def policy_observation(self, seed: int = 0, map_dtype=np.float32) -> dict:
         """What the policies see at a decision step.
 
         points: (K, 3 + M + 1) float32: xyz relative to the agent (x, y minus its position;
             z above the floor), the M category probabilities, consistency; zero rows pad.
-        map: (2 + M, L, L) float32 local window (obstacle, explored, categories).
+        map: (2 + M, L, L) local window (obstacle, explored, categories), float32, or with
+            map_dtype uint8 round(255 * value) (`SemanticMap.local_window`).
         extra: (5,) float32: x / 10, y / 10 (metres), sin and cos of the heading, step / 500.
         target: int, the goal category.
         """
@@ -217,7 +218,7 @@ class ObjectNavAgent:
         pts[:n, :2] -= self.position_xy.astype(np.float32)
         pts[:, 3:3 + M] = s[:, 3:3 + M]
         pts[:, -1] = s[:, -1]
-        window = self.map.local_window(self.position_xy)
+        window = self.map.local_window(self.position_xy, dtype=map_dtype)
         extra = np.array([self.position_xy[0] / 10, self.position_xy[1] / 10, math.sin(self.heading),
                           math.cos(self.heading), self.step / 500.0], np.float32)
         self.timings["observation"] += time.perf_counter() - t0

@@ -13,7 +13,8 @@ w*N + i, w*N + i + W*N, ... of the split, so no two worlds share a house.
 Keys (all leading dims (N,)):
     points        (N, K, 3 + M + 1) float32  fused points: xyz relative to the agent, M category
                                               probabilities, consistency; zero rows pad
-    map           (N, 2 + M, S, S) float32   egocentric 2D map, max-pooled from 240 to S
+    map           (N, 2 + M, S, S) uint8     egocentric 2D map, max-pooled from 240 to S, as
+                                              round(255 * value) (map_dtype "float32": the values)
     extra         (N, 5) float32             x / 10, y / 10, sin, cos heading, step / 500
     target        (N,) int64                 goal category
     ("explore", "action")  (N,) int64 in [0, num_goals)
@@ -39,7 +40,7 @@ import time
 import numpy as np
 import torch
 from tensordict import TensorDict, TensorDictBase
-from torchrl.data import Categorical, Composite, Unbounded
+from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
 from navfusion.agent import AgentConfig, make_agent
@@ -127,9 +128,16 @@ def downsample_map(window: np.ndarray, size: int) -> np.ndarray:
     return out
 
 
-def policy_inputs(agent, map_size: int, seed: int) -> dict:
-    """The agent's policy observation with its map max-pooled to map_size (see the keys above)."""
-    po = agent.policy_observation(seed=seed)
+MAP_DTYPES = {"uint8": np.uint8, "float32": np.float32}
+
+
+def policy_inputs(agent, map_size: int, seed: int, map_dtype: str = "uint8") -> dict:
+    """The agent's policy observation with its map max-pooled to map_size (see the keys above).
+    map_dtype "uint8" quantises the map to round(255 * value) before pooling (the same as
+    pooling first: rounding is monotone): a quarter of the bytes to copy, send and store."""
+    if map_dtype not in MAP_DTYPES:
+        raise ValueError(f"map_dtype must be one of {list(MAP_DTYPES)}, got {map_dtype!r}")
+    po = agent.policy_observation(seed=seed, map_dtype=MAP_DTYPES[map_dtype])
     po["map"] = downsample_map(po["map"], map_size)
     return po
 
@@ -147,13 +155,15 @@ class NavMacroEnv(EnvBase):
     num_worlds: N. goal_set: exploration goals ("corners4": 4 actions, "release8": 8).
     threshold_set: identification thresholds ("paper": 10 actions, "release": 11).
     reward: RewardConfig. map_size: side S of the policy's 2D map (divides local_size;
-    None = local_size). worker, num_workers: this env's share of the houses when several
+    None = local_size). map_dtype: "uint8" (default) or "float32", see the keys above.
+    worker, num_workers: this env's share of the houses when several
     envs run side by side (collector workers). seed: first schedule entry of every world.
     """
 
     def __init__(self, world_config: WorldConfig, agent_config: AgentConfig, num_worlds: int = 1, *,
                  goal_set: str = "corners4", threshold_set: str = "paper", reward: RewardConfig | None = None,
-                 map_size: int | None = None, worker: int = 0, num_workers: int = 1, seed: int = 0):
+                 map_size: int | None = None, map_dtype: str = "uint8", worker: int = 0, num_workers: int = 1,
+                 seed: int = 0):
         if not isinstance(world_config, WorldConfig):
             raise TypeError(f"world_config must be a WorldConfig, got {type(world_config).__name__}")
         if not isinstance(agent_config, AgentConfig):
@@ -179,6 +189,8 @@ class NavMacroEnv(EnvBase):
         map_size = L if map_size is None else map_size
         if isinstance(map_size, bool) or not isinstance(map_size, int) or map_size < 1 or L % map_size:
             raise ValueError(f"map_size must be a positive int dividing local_size={L}, got {map_size!r}")
+        if map_dtype not in MAP_DTYPES:
+            raise ValueError(f"map_dtype must be one of {list(MAP_DTYPES)}, got {map_dtype!r}")
         super().__init__(device="cpu", batch_size=torch.Size([num_worlds]))
 
         self.world_config, self.agent_config = world_config, agent_config
@@ -189,7 +201,7 @@ class NavMacroEnv(EnvBase):
         self.reward_config = reward if reward is not None else RewardConfig.paper()
         if not isinstance(self.reward_config, RewardConfig):
             raise TypeError(f"reward must be a RewardConfig, got {type(self.reward_config).__name__}")
-        self.map_size = map_size
+        self.map_size, self.map_dtype = map_size, map_dtype
         stride = num_workers * num_worlds
         self.worlds = [ObjectNavWorld(world_config, house_offset=worker * num_worlds + i, house_stride=stride)
                        for i in range(num_worlds)]
@@ -212,7 +224,8 @@ class NavMacroEnv(EnvBase):
         f32 = torch.float32
         self.observation_spec = Composite(
             points=Unbounded((N, K, 3 + M + 1), dtype=f32),
-            map=Unbounded((N, 2 + M, S, S), dtype=f32),
+            map=(Bounded(0, 255, (N, 2 + M, S, S), dtype=torch.uint8) if self.map_dtype == "uint8"
+                 else Unbounded((N, 2 + M, S, S), dtype=f32)),
             extra=Unbounded((N, 5), dtype=f32),
             target=Categorical(M, shape=(N,), dtype=torch.int64),
             low_level_steps=Unbounded((N, 1), dtype=torch.int64),
@@ -244,7 +257,8 @@ class NavMacroEnv(EnvBase):
         self._obs[i], self._entry[i], self._decisions[i] = obs, entry, 0
 
     def _observe(self, i: int) -> dict:
-        po = policy_inputs(self.agents[i], self.map_size, decision_seed(self._entry[i], self._decisions[i]))
+        po = policy_inputs(self.agents[i], self.map_size, decision_seed(self._entry[i], self._decisions[i]),
+                           self.map_dtype)
         self._policy_obs[i] = po
         return po
 
@@ -376,12 +390,12 @@ def make_env(env_cfg: dict, worker: int = 0, num_workers: int = 1) -> NavMacroEn
     """A NavMacroEnv from plain dicts (a resolved hydra `env` group):
 
         world: WorldConfig fields; agent: AgentConfig fields; num_worlds; goal_set;
-        threshold_set; reward (preset name or RewardConfig fields); map_size; seed.
+        threshold_set; reward (preset name or RewardConfig fields); map_size; map_dtype; seed.
 
     Module-level and fed plain data so that collector worker processes can build it. The
     category count and camera size of the agent follow the world unless given."""
     cfg = dict(env_cfg)
-    known = {"world", "agent", "num_worlds", "goal_set", "threshold_set", "reward", "map_size", "seed"}
+    known = {"world", "agent", "num_worlds", "goal_set", "threshold_set", "reward", "map_size", "map_dtype", "seed"}
     unknown = sorted(set(cfg) - known)
     if unknown:
         raise ValueError(f"unknown env config keys {unknown}; expected some of {sorted(known)}")
@@ -389,7 +403,7 @@ def make_env(env_cfg: dict, worker: int = 0, num_workers: int = 1) -> NavMacroEn
     return NavMacroEnv(world, agent_config_for(world, cfg.get("agent", {})), int(cfg.get("num_worlds", 1)),
                        goal_set=cfg.get("goal_set", "corners4"), threshold_set=cfg.get("threshold_set", "paper"),
                        reward=reward_from_config(cfg.get("reward", "paper")), map_size=cfg.get("map_size"),
-                       worker=worker, num_workers=num_workers, seed=int(cfg.get("seed", 0)))
+                       map_dtype=cfg.get("map_dtype", "uint8"), worker=worker, num_workers=num_workers, seed=int(cfg.get("seed", 0)))
 
 
 def run_episodes(env: NavMacroEnv, policy, num_episodes: int, device: str | torch.device = "cpu") -> list[dict]:

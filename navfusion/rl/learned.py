@@ -51,6 +51,7 @@ class LearnedAgent:
         self.goal_set = env_cfg.get("goal_set", "corners4")
         self.threshold_set = env_cfg.get("threshold_set", "paper")
         self.map_size = int(env_cfg.get("map_size") or self.config.local_size)
+        self.map_dtype = env_cfg.get("map_dtype", "uint8")  # as the env the heads were trained in
         self.pipeline = make_agent("policy+policy", self.config, seed=int(seed), goal_set=self.goal_set,
                                    threshold_set=self.threshold_set)
         self.device = torch.device(device)
@@ -77,7 +78,8 @@ class LearnedAgent:
         """One low-level action for observation `obs` (a world observation dict)."""
         if self.pipeline.step % self.config.decision_interval == 0:
             t0 = time.perf_counter()
-            po = policy_inputs(self.pipeline, self.map_size, decision_seed(self._seed, self._decisions))
+            po = policy_inputs(self.pipeline, self.map_size, decision_seed(self._seed, self._decisions),
+                               self.map_dtype)
             td = TensorDict({"points": torch.from_numpy(po["points"])[None], "map": torch.from_numpy(po["map"])[None],
                              "extra": torch.from_numpy(po["extra"])[None],
                              "target": torch.tensor([po["target"]], dtype=torch.int64)}, batch_size=[1])

@@ -81,7 +81,8 @@ class PointNet(nn.Module):
 
 
 class MapEncoder(nn.Module):
-    """(B, C, S, S) float32 map -> (B, feature): strided convolutions, global max + mean."""
+    """(B, C, S, S) map -> (B, feature): strided convolutions, global max + mean. A uint8 map
+    (the env's default, round(255 * value)) is read as value = byte / 255."""
 
     def __init__(self, in_channels: int, feature: int = 256):
         super().__init__()
@@ -98,6 +99,8 @@ class MapEncoder(nn.Module):
         if grid.ndim < 4 or grid.shape[-3] != self.in_channels:
             raise ValueError(f"map must be (..., {self.in_channels}, S, S), got {tuple(grid.shape)}")
         batch = grid.shape[:-3]
+        if grid.dtype == torch.uint8:
+            grid = grid.to(self.project[0].weight.dtype) * (1.0 / 255.0)
         x = self.convs(grid.reshape(-1, *grid.shape[-3:]))
         x = torch.cat([x.amax(dim=(-2, -1)), x.mean(dim=(-2, -1))], dim=-1)
         return self.project(x).reshape(*batch, -1)
