@@ -3,7 +3,11 @@
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
 
+#include <cstdint>
 #include <stdexcept>
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
 
 #include "fan_fill.hpp"
 #include "map_update.hpp"
@@ -99,4 +103,54 @@ PYBIND11_MODULE(_mapping, m) {
         return py::make_tuple(r.touched, r.new_explored, r.new_obstacles, r.num_points, r.r0, r.r1, r.c0, r.c1);
       },
       "One frame's 2D map update (see navfusion.mapping.SemanticMap2D.update)");
+  m.def(
+      "to_bytes",
+      [](const py::array_t<float>& src, py::array_t<uint8_t> dst) {
+        // dst = rint(src * 255) as numpy computes it (a float32 product, rounded half to
+        // even); both are 3D views of any strides (a crop of the map, a crop of the window).
+        if (src.ndim() != 3 || dst.ndim() != 3 || src.shape(0) != dst.shape(0) || src.shape(1) != dst.shape(1) ||
+            src.shape(2) != dst.shape(2))
+          throw std::invalid_argument("to_bytes: src and dst must be 3D arrays of one shape");
+        if (!dst.writeable()) throw std::invalid_argument("to_bytes: dst must be writeable");
+        const int64_t n0 = src.shape(0), n1 = src.shape(1), n2 = src.shape(2);
+        const int64_t s0 = src.strides(0) / 4, s1 = src.strides(1) / 4, s2 = src.strides(2) / 4;
+        const int64_t d0 = dst.strides(0), d1 = dst.strides(1), d2 = dst.strides(2);
+        const float* in = src.data();
+        uint8_t* out = dst.mutable_data();
+        // Clamped to [0, 255], then rounded half to even by the float32 addition of 2^23
+        // (exact below 2^23; the build keeps IEEE order, no fast-math): as np.rint, without
+        // a libm call per value, and vectorised where the rows are contiguous.
+        auto byte = [](float v) {
+          float x = v * 255.0f;
+          x = x > 0.0f ? (x < 255.0f ? x : 255.0f) : 0.0f;  // NaN -> 0, as the SSE2 path
+          return static_cast<uint8_t>((x + 8388608.0f) - 8388608.0f);
+        };
+        py::gil_scoped_release release;
+        for (int64_t a = 0; a < n0; ++a)
+          for (int64_t b = 0; b < n1; ++b) {
+            const float* row = in + a * s0 + b * s1;
+            uint8_t* to = out + a * d0 + b * d1;
+            if (s2 == 1 && d2 == 1) {
+              int64_t c = 0;
+#if defined(__SSE2__)
+              // 16 values a step: the same clamp, then cvtps rounds half to even (the
+              // default MXCSR mode), and two saturating packs narrow to bytes.
+              const __m128 k255 = _mm_set1_ps(255.0f), zero = _mm_setzero_ps();
+              auto clamp = [&](const float* p) {
+                return _mm_cvtps_epi32(_mm_min_ps(_mm_max_ps(_mm_mul_ps(_mm_loadu_ps(p), k255), zero), k255));
+              };
+              for (; c + 16 <= n2; c += 16) {
+                const __m128i lo = _mm_packs_epi32(clamp(row + c), clamp(row + c + 4));
+                const __m128i hi = _mm_packs_epi32(clamp(row + c + 8), clamp(row + c + 12));
+                _mm_storeu_si128(reinterpret_cast<__m128i*>(to + c), _mm_packus_epi16(lo, hi));
+              }
+#endif
+              for (; c < n2; ++c) to[c] = byte(row[c]);
+            } else {
+              for (int64_t c = 0; c < n2; ++c) to[c * d2] = byte(row[c * s2]);
+            }
+          }
+      },
+      py::arg("src"), py::arg("dst"),
+      "dst[...] = rint(src * 255) for float32 values in [0, 1] (see SemanticMap2D.local_window)");
 }

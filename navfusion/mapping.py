@@ -272,7 +272,7 @@ class SemanticMap2D:
             src = self._full[:, fr0:fr1, fc0:fc1]
             dst = out[:, fr0 - r0:fr1 - r0, fc0 - c0:fc1 - c0]
             if dtype == np.uint8:
-                np.copyto(dst, np.rint(src * np.float32(255.0)), casting="unsafe")
+                _mapping.to_bytes(src, dst)  # = np.rint(src * np.float32(255)), in one pass
             else:
                 dst[...] = src
         return out

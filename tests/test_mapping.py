@@ -328,6 +328,19 @@ def test_local_window_as_bytes_is_the_rounded_values(smap):
         smap.local_window((0, 0), dtype=np.int16)
 
 
+def test_bytes_round_like_numpy():
+    from navfusion import _mapping
+
+    steps = (np.arange(256, dtype=np.float32) + np.float32(0.5)) / np.float32(255)  # the ties
+    values = np.concatenate([np.linspace(0, 1, 100_003, dtype=np.float32), steps, np.float32([0, 1])])
+    for shape in ((1, 1, -1), (7, 1, -1)):  # contiguous rows (SIMD and tail) and a strided view
+        src = np.resize(values, 7 * len(values)).reshape(shape) if shape[0] == 7 else values.reshape(shape)
+        for view in (src, src[:, :, ::3]):
+            out = np.zeros(view.shape, np.uint8)
+            _mapping.to_bytes(view, out)
+            np.testing.assert_array_equal(out, np.rint(np.minimum(view * np.float32(255), 255)).astype(np.uint8))
+
+
 def test_traversable_is_the_inflated_obstacle_map(cfg):
     rng = np.random.default_rng(3)
     smap = SemanticMap2D(cfg)
