@@ -3,6 +3,7 @@
 what the machine loses when all its cores are busy from what collection adds.
 
     OPENBLAS_NUM_THREADS=1 python benchmarks/agent_scaling.py --workers 1,8,16
+    OPENBLAS_NUM_THREADS=1 python benchmarks/agent_scaling.py --workers 1,16 --peer 1500   # the collector's peer
 
 Each of k processes plays the same `--episodes` val episodes with the `corners` agent
 and the noisy predictor at 160x120, capped at 300 steps; steps/s counts agent.act +
@@ -17,6 +18,21 @@ import argparse
 import multiprocessing as mp
 import os
 import time
+
+
+def peer_worker(index: int, frames: int, barrier, out) -> None:
+    """The collector scaling's own peer: `bench_collect.py`'s plain loop (the "policy+policy"
+    agent with random goals and thresholds every 25 steps, the policy observation computed at
+    every decision, laptop sizes, train houses), without TorchRL or torch."""
+    os.environ["OPENBLAS_NUM_THREADS"] = "1"
+    import sys
+
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    from bench_collect import env_config, peer_steps_per_s
+
+    barrier.wait()
+    r = peer_steps_per_s(env_config(1024, 60, split="train"), frames)
+    out.put((r["frames"], r["seconds"], r["seconds"], {}))
 
 
 def worker(index: int, episodes: int, barrier, out) -> None:
@@ -48,10 +64,11 @@ def worker(index: int, episodes: int, barrier, out) -> None:
     world.close()
 
 
-def run(k: int, episodes: int) -> dict:
+def run(k: int, episodes: int, peer_frames: int = 0) -> dict:
     ctx = mp.get_context("spawn")
     barrier, out = ctx.Barrier(k), ctx.Queue()
-    procs = [ctx.Process(target=worker, args=(i, episodes, barrier, out)) for i in range(k)]
+    target, arg = (peer_worker, peer_frames) if peer_frames else (worker, episodes)
+    procs = [ctx.Process(target=target, args=(i, arg, barrier, out)) for i in range(k)]
     for p in procs:
         p.start()
     results = [out.get() for _ in procs]
@@ -59,7 +76,7 @@ def run(k: int, episodes: int) -> dict:
         p.join()
     steps = sum(r[0] for r in results)
     per_worker = [r[0] / r[1] for r in results]
-    stages = {name: sum(r[3].get(name, 0.0) for r in results) / k for name in results[0][3]}
+    stages = {name: sum(r[3].get(name, 0.0) for r in results) / k for name in results[0][3]}  # none for the peer
     return {"k": k, "steps": steps, "steps_per_s": steps / max(r[1] for r in results),
             "per_worker_mean": sum(per_worker) / k, "stage_ms": stages}
 
@@ -68,14 +85,17 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--workers", default="1,2", help="comma-separated process counts")
     p.add_argument("--episodes", type=int, default=3, help="episodes per process")
+    p.add_argument("--peer", type=int, default=0, metavar="FRAMES",
+                   help="instead: bench_collect.py's peer loop (random goals, laptop sizes) for FRAMES steps per process")
     args = p.parse_args()
     base = None
     for k in (int(v) for v in args.workers.split(",")):
-        r = run(k, args.episodes)
+        r = run(k, args.episodes, args.peer)
         base = base or r["per_worker_mean"]
         print(f"k={k:3d}  {r['steps_per_s']:8.1f} steps/s (over the slowest worker)  "
               f"{r['per_worker_mean']:6.1f} per worker  efficiency {r['per_worker_mean'] / base:5.2f}", flush=True)
-        print("       ms per step: " + "  ".join(f"{n} {v:.3f}" for n, v in r["stage_ms"].items()), flush=True)
+        if r["stage_ms"]:
+            print("       ms per step: " + "  ".join(f"{n} {v:.3f}" for n, v in r["stage_ms"].items()), flush=True)
 
 
 if __name__ == "__main__":

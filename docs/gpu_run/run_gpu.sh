@@ -16,6 +16,8 @@
 #            CPU and then on CUDA (collect_cpu.txt, collect_cuda.txt; POLICY_S seconds each).
 #   PHASE=5  PHASE=3's speed measurements without training (the bare agent and collection
 #            scaling, synchronous and asynchronous), then PHASE=4.
+#   PHASE=8  agent_scaling.py --peer (the collector's peer) on 1 and 16 processes, then
+#            PHASE=7's asynchronous training (metrics_async.csv, train_log.txt).
 #   PHASE=7  the pipe capacity, PHASE=6's traced scaling, asynchronous paper-preset training
 #            for ASYNC_S seconds (metrics_async.csv), PHASE=4 (NC workers), then PHASE=6's
 #            paper-size one-core comparison.
@@ -76,7 +78,15 @@ traced_scaling() {  # collection scaling, asynchronous, each worker's start-up t
     --frames ${SCALING_FRAMES:-2400} --async 2>&1 | grep -vE "Warning|warn\(" > $OUT/startup_trace.txt
   grep -E "^k=" $OUT/startup_trace.txt | tee $OUT/collect_scaling_async.txt
 }
-if [ "${PHASE:-1}" = 7 ]; then
+if [ "${PHASE:-1}" = 8 ]; then
+  # The collector scaling's peer (the plain agent loop with random goals) on 1 and 16
+  # processes, then asynchronous paper-preset training for ASYNC_S seconds, start-up traced.
+  lscpu | grep -E "^(Model name|L3)" | tee $OUT/lscpu.txt
+  timeout ${PEER_S:-90} python $REPO/benchmarks/agent_scaling.py --workers 1,16 --peer ${PEER_FRAMES:-1500} | tee $OUT/peer_scaling.txt
+  rm -rf /tmp/train
+  NAVFUSION_TRACE_STARTUP=1 train ${ASYNC_S:-300} collector.sync=false collector.decisions_per_batch=${ASYNC_DPB:-60}
+  mv $OUT/metrics.csv $OUT/metrics_async.csv 2>/dev/null
+elif [ "${PHASE:-1}" = 7 ]; then
   # After the start-up fix: scaling, where the workers' policy runs, asynchronous training.
   lscpu | grep -E "^(Model name|Thread|Core|Socket|CPU\(s\)|L3)" | tee $OUT/lscpu.txt
   pipe_check
