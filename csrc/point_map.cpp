@@ -292,9 +292,13 @@ __attribute__((target("avx2"))) void kl_rows_avx2_t(const RowStore<float>& probs
   auto rows_of = [&](size_t t) {
     const int32_t a = idx[t];
     const int32_t* la = links.row(a);
-    const int16_t* own = qlogp.row(a);
     const int16_t** r = ring[t & (kRing - 1)];
-    for (int o = 0; o < PointMap::kOctants; ++o) r[o] = la[o] >= 0 ? qlogp.row(la[o]) : own;
+    // The row index is selected with a mask, not by a conditional (GCC compiles that to a
+    // branch per link, and which octants are empty is a coin toss: 38 % of links are -1).
+    for (int o = 0; o < PointMap::kOctants; ++o) {
+      const int32_t none = la[o] >> 31;  // all ones for -1
+      r[o] = qlogp.row(size_t((la[o] & ~none) | (a & none)));
+    }
   };
   for (size_t t = 0; t < std::min(n, kNear); ++t) rows_of(t);
   for (size_t s = 0; s < n; ++s) {
@@ -1198,8 +1202,6 @@ void PointMap::refresh_consistency() {
 #ifdef NF_PROFILE
   double t_last = nowt(); g_n[0]++; g_n[1] += dirty_probs_.size();
 #endif
-  log_rows_any(probs_, qlogp_, dirty_probs_.data(), dirty_probs_.size(), M_);
-  PROF(0);
   const int64_t P = size();
   // A point's KL is stale if its probabilities or links changed, or if the probabilities of a
   // point it links to changed. Links are not symmetric, so the last case needs a scan of all
@@ -1247,6 +1249,8 @@ void PointMap::refresh_consistency() {
     std::memset(F, 0, size_t(rows));
   }
   PROF(1);
+  log_rows_any(probs_, qlogp_, dirty_probs_.data(), dirty_probs_.size(), M_);
+  PROF(0);
   kl_rows_any(probs_, qlogp_, links_, stale_.data(), count, M_, consistency_);
   PROF(2);
 #ifdef NF_PROFILE
