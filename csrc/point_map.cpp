@@ -121,25 +121,31 @@ inline float row_self(const int16_t* q, int W) {
   return v;
 }
 
+// Requests every cache line of a row of M floats: rows are not aligned to lines (84 bytes at
+// M = 21 start at any multiple of 4 bytes in a line), so a row spans up to three lines, and
+// its two ends alone miss the middle one for about a third of the rows. The line 64 bytes
+// after the start is always the second line.
+__attribute__((always_inline)) inline void prefetch_row(const float* row, int M) {
+  __builtin_prefetch(row);
+  for (int k = 16; k < M - 1; k += 16) __builtin_prefetch(row + k);
+  __builtin_prefetch(row + M - 1);
+}
+
 // The rows a refresh reads are scattered, so they are requested a few points ahead:
 // the probability and qlogp rows of point idx[s] for the log pass (if s < n) ...
 __attribute__((always_inline)) inline void prefetch_log_rows(const RowStore<float>& probs, const RowStore<int16_t>& qlogp, const int32_t* idx,
                               size_t s, size_t n, int M) {
   if (s >= n) return;
-  const float* a = probs.row(idx[s]);
-  __builtin_prefetch(a);
-  __builtin_prefetch(a + M - 1);
+  prefetch_row(probs.row(idx[s]), M);
   __builtin_prefetch(qlogp.row(idx[s]), 1);
 }
-// ... and, for the KL, its links, its probabilities (both ends: a row of M floats is not
-// aligned to a cache line) and its self term.
+// ... and, for the KL, its links, its probabilities and its self term.
 __attribute__((always_inline)) inline void prefetch_kl_rows(const RowStore<float>& probs, const RowStore<int16_t>& qlogp,
                              const RowStore<int32_t>& links, const int32_t* idx, size_t s, size_t n, int M) {
   if (s >= n) return;
   const int32_t a = idx[s];
   __builtin_prefetch(links.row(a));
-  __builtin_prefetch(probs.row(a));
-  __builtin_prefetch(probs.row(a) + M - 1);
+  prefetch_row(probs.row(a), M);
   __builtin_prefetch(qlogp.row(a) + qlogp.width() - 2);
 }
 
@@ -1002,9 +1008,7 @@ IntegrateStats PointMap::integrate(const float* points, const float* probs, int6
   constexpr int64_t kAhead = 4;  // fuse targets are known: request their rows early
   for (int64_t r = 0; r < n; ++r) {
     if (r + kAhead < n && target_[r + kAhead] >= 0 && target_[r + kAhead] < first_new) {
-      const float* row = probs_.row(target_[r + kAhead]);
-      __builtin_prefetch(row);
-      __builtin_prefetch(row + M_ - 1);
+      prefetch_row(probs_.row(target_[r + kAhead]), M_);
     }
     const float* in = probs + r * M_;
     const float inv = inv_sum_[r];
@@ -1337,11 +1341,15 @@ void PointMap::sample(int64_t k, uint64_t seed, float* out) {
     for (size_t w = 0; w < bits.size(); ++w)
       for (uint64_t b = bits[w]; b; b &= b - 1) idx.push_back(int32_t(w * 64 + __builtin_ctzll(b)));
   }
+  // The drawn points are scattered over the map: all their rows (position, probabilities,
+  // consistency) are requested kAhead draws ahead.
   constexpr size_t kAhead = 8;
   for (size_t r = 0; r < idx.size(); ++r) {
     if (r + kAhead < idx.size()) {
-      __builtin_prefetch(probs_.row(idx[r + kAhead]));
-      __builtin_prefetch(probs_.row(idx[r + kAhead]) + 16);
+      const int32_t a = idx[r + kAhead];
+      __builtin_prefetch(xyz_.row(a));
+      prefetch_row(probs_.row(a), M_);
+      __builtin_prefetch(consistency_.row(a));
     }
     float* o = out + r * W;
     const int32_t i = idx[r];
