@@ -1170,11 +1170,15 @@ void PointMap::link_new_points(int32_t first, int32_t end) {
     int32_t own[kOctants];
     for (int o = 0; o < kOctants; ++o) own[o] = own_key[o] == ~uint64_t(0) ? -1 : int32_t(uint32_t(own_key[o]));
     // 3. each old neighbour's link in i's octant, whose position is requested;
+    //    (a missing link, -1 for 38 % of them in no predictable pattern, requests j's own
+    //    position instead of branching: the index is selected with a mask);
     for (size_t k = 0; k < n; ++k) {
-      if (C.j[k] >= first) continue;
-      const int32_t cur = links_.row(C.j[k])[C.oj[k]];
+      const int32_t j = C.j[k];
+      if (j >= first) continue;
+      const int32_t cur = links_.row(j)[C.oj[k]];
       C.cur[k] = cur;
-      if (cur >= 0) __builtin_prefetch(xyz_.row(cur));
+      const int32_t none = cur >> 31;  // all ones for -1
+      __builtin_prefetch(xyz_.row(size_t((cur & ~none) | (j & none))));
     }
     // 4. is i nearer to the old neighbour j than that link (ties: the lower index)? Without
     //    branching on the answer (a coin toss): the link is always written back, and j is
