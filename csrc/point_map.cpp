@@ -1006,6 +1006,12 @@ IntegrateStats PointMap::integrate(const float* points, const float* probs, int6
   row_.resize(size_t(M_));
   float* p = row_.data();  // an appended row, normalised
   constexpr int64_t kAhead = 4;  // fuse targets are known: request their rows early
+  // Every row may add a point to the dirty list: room is made first, so that a fusion adds
+  // its target without a branch on whether the target is newly dirty (about 40 % are, in no
+  // predictable pattern); the list is trimmed after the loop.
+  size_t nd = dirty_probs_.size();
+  dirty_probs_.resize(nd + size_t(n));
+  int32_t* dp = dirty_probs_.data();
   for (int64_t r = 0; r < n; ++r) {
     if (r + kAhead < n && target_[r + kAhead] >= 0 && target_[r + kAhead] < first_new) {
       prefetch_row(probs_.row(target_[r + kAhead]), M_);
@@ -1013,12 +1019,14 @@ IntegrateStats PointMap::integrate(const float* points, const float* probs, int6
     const float* in = probs + r * M_;
     const float inv = inv_sum_[r];
     if (target_[r] >= 0) {
-      fuse_into(target_[r], in, inv);
+      dp[nd] = target_[r];
+      nd += fuse_into(target_[r], in, inv);
     } else {
       for (int k = 0; k < M_; ++k) p[k] = in[k] * inv;
-      append(points[r * 3], points[r * 3 + 1], points[r * 3 + 2], p);
+      dp[nd++] = append(points[r * 3], points[r * 3 + 1], points[r * 3 + 2], p);
     }
   }
+  dirty_probs_.resize(nd);
   IPROF(3);
   link_new_points(first_new, static_cast<int32_t>(size()));
   IPROF(4);
@@ -1079,18 +1087,18 @@ void PointMap::insert_unmerged(const float* points, const float* probs, int64_t 
       link_new_points(first_new, static_cast<int32_t>(size()));
       throw InputError("points[" + std::to_string(r) + "] lies within merge_radius of an earlier point");
     }
-    append(px, py, pz, probs + r * M_);
+    dirty_probs_.push_back(append(px, py, pz, probs + r * M_));
   }
   link_new_points(first_new, static_cast<int32_t>(size()));
 }
 
-void PointMap::fuse_into(int32_t q, const float* in, float inv) {
+bool PointMap::fuse_into(int32_t q, const float* in, float inv) {
   const bool changed = fuse_row_any(probs_.row(q), in, inv, M_);
   // Unchanged probabilities (e.g. the same one-hot label again) leave the KL cache valid.
-  if (changed && !(flags_[q] & kProbsChanged)) {
-    flags_[q] |= kProbsChanged;
-    dirty_probs_.push_back(q);
-  }
+  uint8_t& f = flags_[q];
+  const bool newly = changed & !(f & kProbsChanged);
+  f |= changed ? kProbsChanged : 0;
+  return newly;
 }
 
 int32_t PointMap::append(float px, float py, float pz, const float* p) {
@@ -1104,8 +1112,7 @@ int32_t PointMap::append(float px, float py, float pz, const float* p) {
   int32_t* l = links_.push_row();
   std::fill(l, l + kOctants, -1);
   *consistency_.push_row() = 0.0f;
-  *flags_.push_row() = kProbsChanged | kLinksChanged;
-  dirty_probs_.push_back(i);
+  *flags_.push_row() = kProbsChanged | kLinksChanged;  // the caller adds i to dirty_probs_
   dirty_links_.push_back(i);
   grid_.insert(i, px, py, pz);
   return i;

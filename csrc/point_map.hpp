@@ -136,8 +136,10 @@ class PointMap {
   int32_t nearest_within_merge(float px, float py, float pz) const;
   void nearest_stored(const float* points, int64_t n, int32_t* best, float* best_d2) const;
   int64_t resolve_within_call(const float* points, int64_t n, int32_t* target, float* target_d2);
-  // Fuses input row `in` (1 / its sum: inv) into point q.
-  void fuse_into(int32_t q, const float* in, float inv);
+  // Fuses input row `in` (1 / its sum: inv) into point q; returns whether q became dirty
+  // (probabilities changed since the last refresh) now: the caller adds it to dirty_probs_.
+  bool fuse_into(int32_t q, const float* in, float inv);
+  // Appends a point (dirty: the caller adds it to dirty_probs_) and returns its index.
   int32_t append(float px, float py, float pz, const float* p_normalised);
   void link_new_points(int32_t first, int32_t end);
 
