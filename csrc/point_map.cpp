@@ -434,6 +434,23 @@ __attribute__((target("avx2"))) inline void scan_chunk_avx2(const Chunk& ch, __m
   best = _mm256_blendv_epi8(best, key, _mm256_cmpgt_epi64(best, key));
 }
 
+// The second chunks of a row's 8 candidate blocks, for the merge scans: almost half of the
+// rows meet a block of more than one chunk (0.7 such chunks a row), but which of the 8 does
+// is unpredictable, so instead of a branch per block the existing second chunks are listed
+// without branching (more[0..n)), and the first two entries (the empty chunk where there are
+// fewer) are scanned unconditionally; only more than two, or a third chunk in a block (0.5 %
+// of the rows together), take a branch. Returns n; more needs room for 10.
+inline int further_chunks(const Chunk* const* heads, int32_t* more) {
+  int n = 0;
+  for (int c = 0; c < 8; ++c) {
+    const int32_t h = heads[c]->next;
+    more[n] = h;
+    n += h >= 0;
+  }
+  more[n] = more[n + 1] = BlockGrid::kNoChunk;
+  return n;
+}
+
 // A row's minimum key (d2 bits << 32 | index; `none` when no stored point is nearer than the
 // merge radius) as the nearest index (-1: none) and its squared distance (merge2: none).
 inline void store_nearest(uint64_t key, int64_t none, float merge2, int32_t& best, float& d2) {
@@ -457,9 +474,14 @@ __attribute__((target("avx2"))) void scan_rows_avx2(const BlockGrid& grid, const
     const __m128 PX = _mm_set1_ps(p[0]), PY = _mm_set1_ps(p[1]), PZ = _mm_set1_ps(p[2]);
     __m256i best = _mm256_set1_epi64x(none);
     for (int c = 0; c < 8; ++c) scan_chunk_avx2(*heads[b][c], PX, PY, PZ, lane3, best);
-    for (int c = 0; c < 8; ++c)
-      for (int32_t h = heads[b][c]->next; h >= 0; h = grid.chunk(h).next)
-        scan_chunk_avx2(grid.chunk(h), PX, PY, PZ, lane3, best);
+    int32_t more[10];
+    const int nm = further_chunks(heads[b], more);
+    scan_chunk_avx2(grid.chunk(more[0]), PX, PY, PZ, lane3, best);
+    scan_chunk_avx2(grid.chunk(more[1]), PX, PY, PZ, lane3, best);
+    if (__builtin_expect(nm > 2 || grid.chunk(more[0]).next >= 0 || grid.chunk(more[1]).next >= 0, 0))
+      for (int k = 0; k < nm; ++k)  // the rare rest: everything after the first two, and deeper chains
+        for (int32_t h = k < 2 ? grid.chunk(more[k]).next : more[k]; h >= 0; h = grid.chunk(h).next)
+          scan_chunk_avx2(grid.chunk(h), PX, PY, PZ, lane3, best);
     const __m128i a = _mm256_castsi256_si128(best), c2 = _mm256_extracti128_si256(best, 1);
     const __m128i m2 = _mm_blendv_epi8(a, c2, _mm_cmpgt_epi64(a, c2));
     const __m128i m1 = _mm_unpackhi_epi64(m2, m2);
@@ -496,9 +518,14 @@ __attribute__((target("avx512f,avx512vl,avx2"))) void scan_rows_avx512(const Blo
     const __m128 PX = _mm_set1_ps(p[0]), PY = _mm_set1_ps(p[1]), PZ = _mm_set1_ps(p[2]);
     __m256i best = _mm256_set1_epi64x(none);
     for (int c = 0; c < 8; ++c) scan_chunk_avx512(*heads[b][c], PX, PY, PZ, idx, best);
-    for (int c = 0; c < 8; ++c)
-      for (int32_t h = heads[b][c]->next; h >= 0; h = grid.chunk(h).next)
-        scan_chunk_avx512(grid.chunk(h), PX, PY, PZ, idx, best);
+    int32_t more[10];
+    const int nm = further_chunks(heads[b], more);
+    scan_chunk_avx512(grid.chunk(more[0]), PX, PY, PZ, idx, best);
+    scan_chunk_avx512(grid.chunk(more[1]), PX, PY, PZ, idx, best);
+    if (__builtin_expect(nm > 2 || grid.chunk(more[0]).next >= 0 || grid.chunk(more[1]).next >= 0, 0))
+      for (int k = 0; k < nm; ++k)  // the rare rest: everything after the first two, and deeper chains
+        for (int32_t h = k < 2 ? grid.chunk(more[k]).next : more[k]; h >= 0; h = grid.chunk(h).next)
+          scan_chunk_avx512(grid.chunk(h), PX, PY, PZ, idx, best);
     const __m128i m2 = _mm_min_epu64(_mm256_castsi256_si128(best), _mm256_extracti128_si256(best, 1));
     store_nearest(uint64_t(_mm_cvtsi128_si64(_mm_min_epu64(m2, _mm_unpackhi_epi64(m2, m2)))), none, merge2,
                   best_out[b], d2_out[b]);
