@@ -964,19 +964,26 @@ int64_t PointMap::resolve_within_call(const float* points, int64_t n, int32_t* t
   // Rows pushed in increasing order: every chain runs from the highest row down, so the walk
   // of an offer stops at the first row that is not later than the offering one. Each row's
   // bucket is kept, to reset the heads to -1 at the end without a branch per row.
+  // The rows without a stored target (the only ones that can become appends, 13 % of them
+  // in no predictable pattern) are listed without branching, and only they are visited.
   call_next_.resize(size_t(n));
   call_bucket_.resize(size_t(n));
+  call_open_.resize(size_t(n));
+  int64_t n_open = 0;
   for (int64_t r = 0; r < n; ++r) {
     const float* p = points + r * 3;
     const int bkt = bucket(uint64_t(cell(p[0])) * KX, uint64_t(cell(p[1])) * KY, uint64_t(cell(p[2])) * KZ);
     call_bucket_[size_t(r)] = bkt;
     call_next_[size_t(r)] = call_head_[bkt];
     call_head_[bkt] = int32_t(r);
+    call_open_[size_t(n_open)] = int32_t(r);
+    n_open += target[r] < 0;
   }
   const int32_t* next = call_next_.data();
   int32_t added = 0;
-  for (int64_t r = 0; r < n; ++r) {
-    if (target[r] >= 0) continue;
+  for (int64_t o = 0; o < n_open; ++o) {
+    const int64_t r = call_open_[size_t(o)];
+    if (target[r] >= 0) continue;  // found an append of this call
     const int32_t j = first_new + added++;
     const float px = points[r * 3], py = points[r * 3 + 1], pz = points[r * 3 + 2];
     // Always the 8 cells x0, x0 + 1 per axis (an extra cell is harmless, distances are exact),
@@ -1402,7 +1409,7 @@ size_t PointMap::nbytes() const {
   // Scratch buffers that persist between calls count too (the refresh's stale list and
   // changed map are O(P)).
   const size_t scratch = (stale_.capacity() + target_.capacity() + call_head_.capacity() +
-                          call_next_.capacity() + call_bucket_.capacity()) * sizeof(int32_t) +
+                          call_next_.capacity() + call_bucket_.capacity() + call_open_.capacity()) * sizeof(int32_t) +
                          (target_d2_.capacity() + inv_sum_.capacity() + row_.capacity()) * sizeof(float) +
                          changed_.capacity() + cand_.nbytes();
   return xyz_.nbytes() + probs_.nbytes() + qlogp_.nbytes() + links_.nbytes() +

@@ -165,9 +165,10 @@ class PointMap {
   std::vector<float> inv_sum_;
   std::vector<float> row_;  // one normalised input row
   // The rows of the current integrate() call, hashed by cells of side > 2 * merge_radius
-  // (resolve_within_call): bucket heads (-1 between calls), chain links, each row's bucket.
+  // (resolve_within_call): bucket heads (-1 between calls), chain links, each row's bucket,
+  // and the rows without a stored target.
   static constexpr int kCallBuckets = 4096;
-  std::vector<int32_t> call_head_, call_next_, call_bucket_;
+  std::vector<int32_t> call_head_, call_next_, call_bucket_, call_open_;
   double call_cell_;
 };
 
