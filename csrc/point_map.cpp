@@ -1261,10 +1261,10 @@ void PointMap::refresh_consistency() {
   changed_.assign(size_t(P) + 1, 0);
   for (int32_t i : dirty_probs_) changed_[size_t(i) + 1] = 1;
   const uint8_t* C = changed_.data() + 1;
-  if (stale_.size() < size_t(P) + 1) {
-    stale_.reserve(size_t(P) + size_t(P) / 8 + 64);
-    stale_.resize(size_t(P) + 1);
-  }
+  // (Grown by an eighth only when too small: a reserve() at every growth of the map moved
+  // the list to fresh memory at every refresh, 0.15-0.2 ms of copying and page faults.)
+  if (stale_.capacity() < size_t(P) + 1) stale_.reserve(size_t(P) + size_t(P) / 8 + 64);
+  if (stale_.size() < size_t(P) + 1) stale_.resize(size_t(P) + 1);
   int32_t* out = stale_.data();
   size_t count = 0;
   // The link rows stream in page by page (32 KB each), requested kAhead rows ahead (the
