@@ -579,6 +579,42 @@ __attribute__((target("avx2"))) inline unsigned view_chunk_append_avx2(const Chu
   return unsigned(__builtin_popcount(keep));
 }
 
+// Stage 1 of the link search for AVX2 machines: the candidates of new point `self` at p
+// (the points within [lo2, hi2] of it) into C, returning their number. The walk of
+// BlockGrid::scan_heads (the gathered head chunks, then their chains' further chunks,
+// requested as they are met), written out here so that the chunk view is inlined: through
+// scan_heads it was a call per chunk (about 35 chunks per new point, 10 candidates).
+__attribute__((target("avx2"))) size_t collect_candidates_avx2(const BlockGrid& grid, float px, float py, float pz,
+                                                               double r, float lo2, float hi2, int32_t self_id,
+                                                               PointMap::Candidates& C) {
+  const __m128i self = _mm_set1_epi32(self_id);
+  size_t n = 0;
+  int32_t heads[BlockGrid::kMaxRadiusHeads];
+  int m = grid.gather_heads_in_radius(px, py, pz, r, heads);
+  auto view = [&](const Chunk& ch) {  // not inlined (the general walk below only)
+    if (C.capacity() < n + 4) C.grow(2 * (n + 4));
+    n += view_chunk_append_avx2(ch, px, py, pz, lo2, hi2, self, C, n);
+  };
+  if (m < 0) {  // a ball of many blocks: the general walk
+    grid.for_each_chunk_in_radius(px, py, pz, r, view);
+    return n;
+  }
+  for (int k = 0; k < m; ++k) {
+    const Chunk& ch = grid.chunk(heads[k]);
+    if (C.capacity() < n + 4) C.grow(2 * (n + 4));
+    n += view_chunk_append_avx2(ch, px, py, pz, lo2, hi2, self, C, n);
+    if (ch.next >= 0) {
+      if (m < BlockGrid::kMaxRadiusHeads) {
+        grid.prefetch_chunk(ch.next);
+        heads[m++] = ch.next;
+      } else {
+        for (int32_t c = ch.next; c >= 0; c = grid.chunk(c).next) view(grid.chunk(c));  // a pathological pile
+      }
+    }
+  }
+  return n;
+}
+
 // The probability rows' range check and sums (PointMap::validate) for AVX2 machines, in one
 // pass: per row its chunks of 8 classes (the tail masked: zeros pass the checks and add 0),
 // every value tested against [0, vmax] (NaN fails) and summed in lane_sum's 8 lanes and
@@ -1171,11 +1207,7 @@ void PointMap::link_new_points(int32_t first, int32_t end) {
     Candidates& C = cand_;
 #ifdef NF_HAVE_AVX2_KL
     if (use_avx2()) {
-      const __m128i self = _mm_set1_epi32(i);
-      grid_.for_each_chunk_in_radius(px, py, pz, cfg_.link_radius_max, [&](const Chunk& ch) {
-        if (C.capacity() < n + 4) C.grow(2 * (n + 4));
-        n += view_chunk_append_avx2(ch, px, py, pz, link_lo2_, link_hi2_, self, C, n);
-      });
+      n = collect_candidates_avx2(grid_, px, py, pz, cfg_.link_radius_max, link_lo2_, link_hi2_, i, C);
     } else
 #endif
     {
