@@ -1183,7 +1183,6 @@ int32_t PointMap::append(float px, float py, float pz, const float* p) {
   std::fill(l, l + kOctants, -1);
   *consistency_.push_row() = 0.0f;
   *flags_.push_row() = kProbsChanged | kLinksChanged;  // the caller adds i to dirty_probs_
-  dirty_links_.push_back(i);
   grid_.insert(i, px, py, pz);
   return i;
 }
@@ -1254,11 +1253,8 @@ void PointMap::link_new_points(int32_t first, int32_t end) {
       __builtin_prefetch(xyz_.row(size_t((cur & ~none) | (j & none))));
     }
     // 4. is i nearer to the old neighbour j than that link (ties: the lower index)? Without
-    //    branching on the answer (a coin toss): the link is always written back, and j is
-    //    appended to the dirty list (room made first) and counted only when newly dirty.
-    size_t nd = dirty_links_.size();
-    dirty_links_.resize(nd + n);
-    int32_t* dl = dirty_links_.data();
+    //    branching on the answer (a coin toss): the link is always written back, and j's
+    //    flag set when it changed (the stale scan finds the flagged points).
     for (size_t k = 0; k < n; ++k) {
       const int32_t j = C.j[k];
       if (j >= first) continue;
@@ -1268,12 +1264,8 @@ void PointMap::link_new_points(int32_t first, int32_t end) {
       const float d2 = C.d2[k];
       const bool better = (cur < 0) | (d2 < cur_d2) | ((d2 == cur_d2) & (i < cur));
       links_.row(j)[C.oj[k]] = better ? i : cur;
-      uint8_t& f = flags_[j];
-      dl[nd] = j;
-      nd += better & !(f & kLinksChanged);
-      f |= better ? kLinksChanged : 0;
+      flags_[j] |= better ? kLinksChanged : 0;
     }
-    dirty_links_.resize(nd);
     std::copy(own, own + kOctants, links_.row(i));
   }
 }
@@ -1338,7 +1330,6 @@ void PointMap::refresh_consistency() {
   g_n[2] += count;
 #endif
   dirty_probs_.clear();
-  dirty_links_.clear();
 }
 
 void PointMap::copy_positions(float* out) const { xyz_.copy_to(out); }
@@ -1446,7 +1437,7 @@ size_t PointMap::nbytes() const {
                          changed_.capacity() + cand_.nbytes();
   return xyz_.nbytes() + probs_.nbytes() + qlogp_.nbytes() + links_.nbytes() +
          consistency_.nbytes() + flags_.nbytes() +
-         (dirty_probs_.capacity() + dirty_links_.capacity()) * sizeof(int32_t) +
+         dirty_probs_.capacity() * sizeof(int32_t) +
          grid_.nbytes() + scratch + sizeof(*this);
 }
 
@@ -1459,7 +1450,6 @@ void PointMap::clear() {
   consistency_.clear();
   flags_.clear();
   dirty_probs_.clear();
-  dirty_links_.clear();
 }
 
 }  // namespace navfusion

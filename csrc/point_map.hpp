@@ -98,7 +98,8 @@ class PointMap {
   void insert_unmerged(const float* points, const float* probs, int64_t n);
 
   void refresh_consistency();
-  bool consistency_dirty() const { return !dirty_probs_.empty() || !dirty_links_.empty(); }
+  // Links change only when points are added, and added points are dirty.
+  bool consistency_dirty() const { return !dirty_probs_.empty(); }
 
   // Copies out (P*3), (P*M), (P*8) and (P) arrays. consistency refreshes first.
   void copy_positions(float* out) const;
@@ -155,7 +156,7 @@ class PointMap {
   RowStore<int32_t> links_;      // P rows of 8, -1 = no link
   RowStore<float> consistency_;  // valid unless dirty
   RowStore<uint8_t> flags_;      // bit 0: probs changed, bit 1: links changed
-  std::vector<int32_t> dirty_probs_, dirty_links_;
+  std::vector<int32_t> dirty_probs_;  // points whose probabilities changed since the last refresh
   std::vector<int32_t> stale_;    // scratch of refresh_consistency
   std::vector<uint8_t> changed_;  // scratch of refresh_consistency
   Candidates cand_;
