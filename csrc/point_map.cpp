@@ -121,10 +121,10 @@ inline float row_self(const int16_t* q, int W) {
   return v;
 }
 
-// Requests every cache line of a row of M floats: rows are not aligned to lines (84 bytes at
-// M = 21 start at any multiple of 4 bytes in a line), so a row spans up to three lines, and
-// its two ends alone miss the middle one for about a third of the rows. The line 64 bytes
-// after the start is always the second line.
+// Requests every cache line of a row of M floats: rows are not aligned to lines (84-byte rows
+// at M = 21 start at 16 different offsets in a line), so a row spans up to three lines, and
+// its two ends alone miss the middle one for a quarter of the rows. The line 64 bytes after
+// the start is always the second line.
 __attribute__((always_inline)) inline void prefetch_row(const float* row, int M) {
   __builtin_prefetch(row);
   for (int k = 16; k < M - 1; k += 16) __builtin_prefetch(row + k);
