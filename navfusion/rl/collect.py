@@ -8,12 +8,13 @@ one thread) from the plain env config, so nothing but that config and the policy
 travels to it.
 
 Worker start-up. TorchRL starts the workers one after the other, and a spawned child imports
-the parent's main module before it reads the rest of its start-up message (~40 KB: the policy's
-structure, queues, the env factory). Where a pipe holds less than that message (on the GPU
-machine, as measured there), each start waits for the child's imports of torch, torchrl and
-navfusion, so 16 workers started in ~125 s, 7.8 s apart. `make_collector` therefore hides the
-main module while it starts process workers: the children read their message at once and
-import in parallel. The workers need nothing from the main module: the env factory and the
+the parent's main module before it reads the rest of its start-up message (the policy's
+structure, queues, the env factory: ~40 KB here). Where that message does not fit the pipe,
+each start waits for the child's imports of torch, torchrl and navfusion: on the GPU machine
+(64 KB pipes) 16 workers began building their envs 7.8 s apart, ~125 s in all (reproduced
+here with a one-page pipe). `make_collector` therefore hides the main module while it starts
+process workers: the children read their message at once and import in parallel (there, 16
+workers then started in 21 s). The workers need nothing from the main module: the env factory and the
 policy's classes live in navfusion modules (which is also why this is a module of its own —
 `python -m navfusion.rl.train` makes that module `__main__`).
 
