@@ -120,7 +120,9 @@ def train(cfg) -> dict:
 
     # ---------------------------------------------------------------- losses
     advantages, losses = make_losses(heads, ppo, device)
-    optimizer = torch.optim.Adam(heads.parameters(), lr=ppo["lr"], eps=ppo["eps"])
+    # foreach: one kernel per operation over all parameters (the default only on CUDA), the
+    # same update; the per-parameter loop costs ~3 ms of Python per step.
+    optimizer = torch.optim.Adam(heads.parameters(), lr=ppo["lr"], eps=ppo["eps"], foreach=True)
     batch = int(cfg["collector"]["decisions_per_batch"])
     buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(batch, device=device),
                                     sampler=SamplerWithoutReplacement(), batch_size=int(ppo["minibatch_size"]))
@@ -163,7 +165,10 @@ def train(cfg) -> dict:
                 advantages[h](data)
         buffer.empty()
         buffer.extend(drop_hidden(data).reshape(-1))  # see make_losses
-        sums = {f"{k}_{h}": 0.0 for h in HEADS for k in ("loss", "entropy")}
+        # Summed on the device and read once per iteration: a float() per minibatch would make
+        # the CPU wait for the GPU at every step instead of queueing the next one.
+        sums = {f"{k}_{h}": torch.zeros((), dtype=torch.float64, device=device) for h in HEADS
+                for k in ("loss", "entropy")}
         steps = 0
         for _ in range(int(ppo["epochs"])):
             for minibatch in buffer:
@@ -172,8 +177,8 @@ def train(cfg) -> dict:
                     terms = losses[h](minibatch)
                     head_loss = terms["loss_objective"] + terms["loss_critic"] + terms["loss_entropy"]
                     loss = loss + head_loss
-                    sums[f"loss_{h}"] += float(head_loss.detach())
-                    sums[f"entropy_{h}"] += float(terms["entropy"].detach())
+                    sums[f"loss_{h}"] += head_loss.detach()
+                    sums[f"entropy_{h}"] += terms["entropy"].detach()
                 optimizer.zero_grad()
                 loss.backward()
                 for h in HEADS:  # per head: one head's large value gradients must not shrink the other's
@@ -189,7 +194,7 @@ def train(cfg) -> dict:
                "collect_s": t_collected - t_iter, "update_s": t_updated - t_collected, "lr": lr,
                "success_recent": _mean(recent, "success"), "spl_recent": _mean(recent, "spl"),
                **{f"reward_{h}": float(nxt.get((h, "reward")).mean()) for h in HEADS},
-               **{k: v / max(steps, 1) for k, v in sums.items()}}
+               **{k: float(v) / max(steps, 1) for k, v in sums.items()}}
         every = int(cfg["eval"]["every"])
         if every > 0 and iteration % every == 0 and int(cfg["eval"]["episodes"]) > 0:
             eval_results = evaluate(heads, env_cfg, cfg["eval"], cfg["seed"], device)
