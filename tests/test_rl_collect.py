@@ -30,3 +30,23 @@ def test_the_main_module_is_restored_after_an_error():
         with _main_module_hidden():
             raise RuntimeError("boom")
     assert (main.__dict__.get("__spec__"), main.__dict__.get("__file__")) == before
+
+
+def test_traced_starts_print_and_restore_process_start(monkeypatch, capsys):
+    import multiprocessing
+    from multiprocessing import process
+
+    from navfusion.rl.collect import _traced_process_starts
+
+    original = process.BaseProcess.start
+    monkeypatch.setenv("NAVFUSION_TRACE_STARTUP", "1")
+    with _traced_process_starts():
+        assert process.BaseProcess.start is not original
+        p = multiprocessing.get_context("fork").Process(target=int)
+        p.start()
+        p.join()
+    assert process.BaseProcess.start is original
+    assert "started in" in capsys.readouterr().err
+    monkeypatch.setenv("NAVFUSION_TRACE_STARTUP", "0")
+    with _traced_process_starts():
+        assert process.BaseProcess.start is original

@@ -25,7 +25,9 @@
 #            traced (NAVFUSION_TRACE_STARTUP=1: startup_trace.txt), then the one-core
 #            comparison of the direct collector with the plain agent loop at paper sizes
 #            (collect_vs_peer_paper.txt).
-# Results land in $OUT (the device tool's output folder).
+# Results land in $OUT (the device tool's output folder; at most 8 files come back). With
+# NAVFUSION_TRACE_STARTUP=1 the trainer also prints how long each worker's Process.start() took
+# (long starts: workers started one at a time; see navfusion/rl/collect.py).
 # Before (on the development machine; .device/ is not in git): the cp312 wheels, ~20 MB,
 #   python3.12 -m pip wheel --no-deps -w .device/wheels .            # navfusion, from this tree
 #   python3.12 -m pip download --no-deps --only-binary=:all: --python-version 3.12 -d .device/wheels \

@@ -18,8 +18,9 @@ workers then started in 21 s). The workers need nothing from the main module: th
 policy's classes live in navfusion modules (which is also why this is a module of its own —
 `python -m navfusion.rl.train` makes that module `__main__`).
 
-Set NAVFUSION_TRACE_STARTUP=1 to see when each worker starts building its env, has built it,
-and has done its first reset (wall-clock seconds on stderr).
+Set NAVFUSION_TRACE_STARTUP=1 to see how long each worker's start took in the trainer, and
+when each worker starts building its env, has built it, and has done its first reset
+(wall-clock seconds on stderr).
 """
 from __future__ import annotations
 
@@ -65,7 +66,7 @@ def make_collector(collector_cfg: dict, env_cfg: dict, policy):
         return Collector(partial(make_env, env_cfg), policy, backend="direct", **kwargs)
     factories = [partial(make_worker_env, env_cfg, w, workers) for w in range(workers)]
     if backend == "process":
-        with _main_module_hidden():
+        with _main_module_hidden(), _traced_process_starts():
             return Collector(factories, policy, backend="process", sync=sync, **kwargs)
     import ray
 
@@ -99,6 +100,30 @@ def trace_startup(what: str) -> None:
     """Print `what` with the wall-clock time to stderr when NAVFUSION_TRACE_STARTUP=1."""
     if os.environ.get("NAVFUSION_TRACE_STARTUP") == "1":
         print(f"[navfusion start-up {time.time():.2f}] {what}", file=sys.stderr, flush=True)
+
+
+@contextlib.contextmanager
+def _traced_process_starts():
+    """With NAVFUSION_TRACE_STARTUP=1, how long each worker's `Process.start()` took: it returns
+    only once the child has read enough of its start-up message, so long starts mean that the
+    children are started one at a time (see the module docstring)."""
+    if os.environ.get("NAVFUSION_TRACE_STARTUP") != "1":
+        yield
+        return
+    from multiprocessing import process
+
+    original = process.BaseProcess.start
+
+    def start(self):
+        t = time.perf_counter()
+        original(self)
+        trace_startup(f"trainer: {self.name} started in {time.perf_counter() - t:.2f} s")
+
+    process.BaseProcess.start = start
+    try:
+        yield
+    finally:
+        process.BaseProcess.start = original
 
 
 @contextlib.contextmanager
