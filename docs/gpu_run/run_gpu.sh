@@ -25,7 +25,8 @@
 #            traced (NAVFUSION_TRACE_STARTUP=1: startup_trace.txt), then the one-core
 #            comparison of the direct collector with the plain agent loop at paper sizes
 #            (collect_vs_peer_paper.txt).
-# Results land in $OUT (the device tool's output folder; at most 8 files come back). With
+# Results land in $OUT (the device tool's output folder; at 19:41 its ninth file did not come back,
+# "(count)": keep to eight). With
 # NAVFUSION_TRACE_STARTUP=1 the trainer also prints how long each worker's Process.start() took
 # (long starts: workers started one at a time; see navfusion/rl/collect.py).
 # Before (on the development machine; .device/ is not in git): the cp312 wheels, ~20 MB,
