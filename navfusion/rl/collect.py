@@ -38,6 +38,7 @@ with warnings.catch_warnings():
     from torchrl.collectors import Collector
 
 from navfusion.rl.env import make_env
+from navfusion.rl.startup import trace_startup, tracing
 
 BACKENDS = ("direct", "process", "ray")
 
@@ -96,18 +97,12 @@ def make_worker_env(env_cfg: dict, worker: int, num_workers: int):
     return env
 
 
-def trace_startup(what: str) -> None:
-    """Print `what` with the wall-clock time to stderr when NAVFUSION_TRACE_STARTUP=1."""
-    if os.environ.get("NAVFUSION_TRACE_STARTUP") == "1":
-        print(f"[navfusion start-up {time.time():.2f}] {what}", file=sys.stderr, flush=True)
-
-
 @contextlib.contextmanager
 def _traced_process_starts():
     """With NAVFUSION_TRACE_STARTUP=1, how long each worker's `Process.start()` took: it returns
     only once the child has read enough of its start-up message, so long starts mean that the
     children are started one at a time (see the module docstring)."""
-    if os.environ.get("NAVFUSION_TRACE_STARTUP") != "1":
+    if not tracing():
         yield
         return
     from multiprocessing import process

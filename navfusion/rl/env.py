@@ -33,9 +33,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass, fields
 import math
-import os
-import sys
-import time
 
 import numpy as np
 import torch
@@ -47,6 +44,7 @@ from navfusion.agent import AgentConfig, make_agent
 from navfusion.agent.goals import num_goals
 from navfusion.agent.identification import THRESHOLD_SETS
 from navfusion.planning import STOP
+from navfusion.rl.startup import trace_startup
 from navfusion.sim.categories import get_category_set
 from navfusion.sim.world import ObjectNavWorld, WorldConfig
 
@@ -282,9 +280,7 @@ class NavMacroEnv(EnvBase):
             self._observe(int(i))
         if not self._reset_once:
             self._reset_once = True
-            if os.environ.get("NAVFUSION_TRACE_STARTUP") == "1":  # see rl.collect.make_worker_env
-                print(f"[navfusion start-up {time.time():.2f}] env of houses {self._houses}: first reset done",
-                      file=sys.stderr, flush=True)
+            trace_startup(f"env of houses {self._houses}: first reset done")
         out = self._observation_td()
         zeros = torch.zeros((N, 1))
         out.update({"low_level_steps": torch.zeros((N, 1), dtype=torch.int64),

@@ -41,9 +41,10 @@ with warnings.catch_warnings():
     from torchrl.record.loggers import get_logger
 
 from navfusion.rl.checkpoint import load_checkpoint, save_checkpoint, set_rng_state  # noqa: E402
-from navfusion.rl.collect import make_collector, trace_startup  # noqa: E402,F401 (make_collector: public here too)
+from navfusion.rl.collect import make_collector  # noqa: E402,F401 (make_collector: public here too)
 from navfusion.rl.env import EPISODE_METRICS, HEADS, make_env, run_episodes  # noqa: E402
 from navfusion.rl.networks import ModelConfig, make_heads, make_policy, value_layer  # noqa: E402
+from navfusion.rl.startup import trace_startup  # noqa: E402
 
 # Keys of the config that define a run: a resumed run must match them.
 RUN_KEYS = ("env", "model", "ppo", "seed")
