@@ -205,7 +205,7 @@ class ObjectNavAgent:
         points: (K, 3 + M + 1) float32: xyz relative to the agent (x, y minus its position;
             z above the floor), the M category probabilities, consistency; zero rows pad.
         map: (2 + M, L, L) local window (obstacle, explored, categories), float32, or with
-            map_dtype uint8 round(255 * value) (`SemanticMap.local_window`).
+            map_dtype uint8 round(255 * value) (`SemanticMap2D.local_window`).
         extra: (5,) float32: x / 10, y / 10 (metres), sin and cos of the heading, step / 500.
         target: int, the goal category.
         """

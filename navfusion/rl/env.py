@@ -129,13 +129,18 @@ def downsample_map(window: np.ndarray, size: int) -> np.ndarray:
 MAP_DTYPES = {"uint8": np.uint8, "float32": np.float32}
 
 
+def map_numpy_dtype(map_dtype: str):
+    """The numpy dtype of a policy-map dtype name ("uint8" or "float32"); ValueError otherwise."""
+    if map_dtype not in MAP_DTYPES:
+        raise ValueError(f"map_dtype must be one of {list(MAP_DTYPES)}, got {map_dtype!r}")
+    return MAP_DTYPES[map_dtype]
+
+
 def policy_inputs(agent, map_size: int, seed: int, map_dtype: str = "uint8") -> dict:
     """The agent's policy observation with its map max-pooled to map_size (see the keys above).
     map_dtype "uint8" quantises the map to round(255 * value) before pooling (the same as
     pooling first: rounding is monotone): a quarter of the bytes to copy, send and store."""
-    if map_dtype not in MAP_DTYPES:
-        raise ValueError(f"map_dtype must be one of {list(MAP_DTYPES)}, got {map_dtype!r}")
-    po = agent.policy_observation(seed=seed, map_dtype=MAP_DTYPES[map_dtype])
+    po = agent.policy_observation(seed=seed, map_dtype=map_numpy_dtype(map_dtype))
     po["map"] = downsample_map(po["map"], map_size)
     return po
 
@@ -187,8 +192,7 @@ class NavMacroEnv(EnvBase):
         map_size = L if map_size is None else map_size
         if isinstance(map_size, bool) or not isinstance(map_size, int) or map_size < 1 or L % map_size:
             raise ValueError(f"map_size must be a positive int dividing local_size={L}, got {map_size!r}")
-        if map_dtype not in MAP_DTYPES:
-            raise ValueError(f"map_dtype must be one of {list(MAP_DTYPES)}, got {map_dtype!r}")
+        map_numpy_dtype(map_dtype)  # refuses an unknown name before anything is built
         super().__init__(device="cpu", batch_size=torch.Size([num_worlds]))
 
         self.world_config, self.agent_config = world_config, agent_config

@@ -41,7 +41,7 @@ with warnings.catch_warnings():
     from torchrl.record.loggers import get_logger
 
 from navfusion.rl.checkpoint import load_checkpoint, save_checkpoint, set_rng_state  # noqa: E402
-from navfusion.rl.collect import make_collector  # noqa: E402,F401 (make_collector: public here too)
+from navfusion.rl.collect import make_collector  # noqa: E402
 from navfusion.rl.env import EPISODE_METRICS, HEADS, make_env, run_episodes  # noqa: E402
 from navfusion.rl.networks import ModelConfig, make_heads, make_policy, value_layer  # noqa: E402
 from navfusion.rl.startup import trace_startup  # noqa: E402
@@ -122,7 +122,7 @@ def train(cfg) -> dict:
     # ---------------------------------------------------------------- losses
     advantages, losses = make_losses(heads, ppo, device)
     # foreach: one kernel per operation over all parameters (the default only on CUDA), the
-    # same update; the per-parameter loop costs ~3 ms of Python per step.
+    # same update; the per-parameter loop cost 1-4 ms more per step on a CPU (benchmarks/README.md).
     optimizer = torch.optim.Adam(heads.parameters(), lr=ppo["lr"], eps=ppo["eps"], foreach=True)
     batch = int(cfg["collector"]["decisions_per_batch"])
     buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(batch, device=device),
