@@ -50,3 +50,104 @@ def test_traced_starts_print_and_restore_process_start(monkeypatch, capsys):
     monkeypatch.setenv("NAVFUSION_TRACE_STARTUP", "0")
     with _traced_process_starts():
         assert process.BaseProcess.start is original
+
+
+# ---------------------------------------------------------------------- DevicePolicy
+ENV_CFG = {"world": {"split": "val", "width": 64, "height": 48, "category_set": "gibson6", "predictor": "noisy",
+                     "episodes_per_house": 3, "max_steps": 40},
+           "agent": {"decision_interval": 5, "observation_points": 128, "points_per_frame": 128},
+           "num_worlds": 1, "map_size": 60, "seed": 0}
+
+
+def _policy_and_obs():
+    import torch
+
+    from navfusion.rl.env import make_env
+    from navfusion.rl.networks import ModelConfig, make_heads, make_policy
+
+    torch.manual_seed(0)
+    heads = make_heads(6, 4, 10, ModelConfig(32, 32))
+    env = make_env({**ENV_CFG, "num_worlds": 2})
+    td = env.reset()
+    env.close()
+    return heads, make_policy(heads), td
+
+
+def test_device_policy_computes_what_the_policy_computes_and_follows_its_weights():
+    import pickle
+
+    import torch
+
+    from navfusion.rl.device_policy import DevicePolicy
+
+    heads, policy, td = _policy_and_obs()
+    wrapped = DevicePolicy(policy, "cpu")
+    assert [p.data_ptr() for p in wrapped.parameters()] == [p.data_ptr() for p in policy.parameters()]
+    torch.manual_seed(1)
+    want = policy(td.clone())
+    torch.manual_seed(1)
+    got = wrapped(td.clone())
+    for key in want.keys(True, True):
+        assert torch.equal(got[key], want[key]), key
+    assert wrapped._mirror is not None and not any(p is q for p, q in zip(wrapped._mirror.parameters(),
+                                                                          policy.parameters()))
+    # New weights (in place, as the collector's sync writes them) reach the next call.
+    with torch.no_grad():
+        for p in heads.parameters():
+            p.add_(0.5)
+    torch.manual_seed(1)
+    want = policy(td.clone())
+    torch.manual_seed(1)
+    got = wrapped(td.clone())
+    assert torch.equal(got["explore", "logits"], want["explore", "logits"])
+    # A pickled wrapper (what a worker receives) carries no copy; its state is the policy's.
+    clone = pickle.loads(pickle.dumps(wrapped))
+    assert clone._mirror is None
+    assert set(clone.state_dict()) == {f"policy.{k}" for k in policy.state_dict()}
+
+
+def test_a_process_worker_runs_a_device_policy():
+    import torch
+    from torchrl.collectors import Collector
+
+    from navfusion.rl.collect import make_worker_env
+    from navfusion.rl.device_policy import DevicePolicy
+    from functools import partial
+
+    heads, policy, _ = _policy_and_obs()
+    col = Collector([partial(make_worker_env, ENV_CFG, 0, 1)], DevicePolicy(policy, "cpu"), backend="process",
+                    frames_per_batch=4, total_frames=-1, policy_device="cpu", env_device="cpu",
+                    storing_device="cpu", auto_register_policy_transforms=False, trust_policy=True)
+    try:
+        it = iter(col)
+        first = next(it)
+        with torch.no_grad():
+            for p in heads.parameters():
+                p.mul_(0.0)  # all-zero logits: both heads then sample uniformly, and log-probs say so
+        col.update_policy_weights_()
+        second = next(it)
+    finally:
+        col.shutdown()
+    assert first.batch_size == (1, 4) and first["explore", "action"].dtype == torch.int64
+    assert torch.allclose(second["explore", "action_log_prob"], torch.full((1, 4), -torch.log(torch.tensor(4.0)).item()))
+
+
+def test_an_opted_in_worker_writes_its_profile(monkeypatch, tmp_path):
+    import pstats
+
+    from navfusion.rl import profiling
+
+    monkeypatch.setattr(profiling, "_active", {})
+    monkeypatch.setenv("NAVFUSION_PROFILE_WORKERS", str(tmp_path))
+    monkeypatch.setenv("NAVFUSION_PROFILE_IDS", "1")
+    monkeypatch.setenv("NAVFUSION_PROFILE_EVERY", "0")
+    profiling.start_worker_profile(0)  # not one of the ids
+    assert profiling._active == {}
+    profiling.start_worker_profile(1)
+    try:
+        sum(range(1000))
+        profiling.tick()
+    finally:
+        profiling._active["profile"].disable()
+    stats = pstats.Stats(str(tmp_path / "worker1.prof"))
+    assert any(name == "tick" for (_, _, name) in stats.stats)

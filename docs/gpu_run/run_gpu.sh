@@ -16,6 +16,10 @@
 #            CPU and then on CUDA (collect_cpu.txt, collect_cuda.txt; POLICY_S seconds each).
 #   PHASE=5  PHASE=3's speed measurements without training (the bare agent and collection
 #            scaling, synchronous and asynchronous), then PHASE=4.
+#   PHASE=9  PHASE=8's peer scaling, then two asynchronous trainings (TRAIN9_S seconds each; DPB_A/MB_A
+#            and DPB_B/MB_B decisions per batch / minibatch) with worker 0 profiled
+#            (navfusion.rl.profiling: prof_A/worker0.prof, prof_B/worker0.prof) and the update's parts
+#            in metrics_A.csv / metrics_B.csv.
 #   PHASE=8  agent_scaling.py --peer (the collector's peer) on 1 and 16 processes, then
 #            PHASE=7's asynchronous training (metrics_async.csv, train_log.txt).
 #   PHASE=7  the pipe capacity, PHASE=6's traced scaling, asynchronous paper-preset training
@@ -81,7 +85,22 @@ traced_scaling() {  # collection scaling, asynchronous, each worker's start-up t
     --frames ${SCALING_FRAMES:-2400} --async 2>&1 | grep -vE "Warning|warn\(" > $OUT/startup_trace.txt
   grep -E "^k=" $OUT/startup_trace.txt | tee $OUT/collect_scaling_async.txt
 }
-if [ "${PHASE:-1}" = 8 ]; then
+if [ "${PHASE:-1}" = 9 ]; then
+  # The collector's peer on 1 and 16 processes, then two asynchronous paper-preset trainings of
+  # TRAIN9_S seconds each (the workers' policy on CUDA through navfusion.rl.device_policy, worker
+  # 0 profiled): decisions_per_batch DPB_A / minibatch MB_A, then DPB_B / MB_B.
+  : ${DPB_A:=60} ${MB_A:=32} ${DPB_B:=120} ${MB_B:=64}
+  lscpu | grep -E "^(Model name|L3)" | tee $OUT/lscpu.txt
+  [ "${PEER_S:-90}" != 0 ] && timeout ${PEER_S:-90} python $REPO/benchmarks/agent_scaling.py --workers 1,16 --peer ${PEER_FRAMES:-1500} | tee $OUT/peer_scaling.txt
+  for run in A B; do
+    dpb=DPB_$run mb=MB_$run; dpb=${!dpb}; mb=${!mb}
+    [ "$dpb" = 0 ] && continue
+    rm -rf /tmp/train
+    NAVFUSION_TRACE_STARTUP=1 NAVFUSION_PROFILE_WORKERS=$OUT/prof_$run train ${TRAIN9_S:-200} collector.sync=false \
+      collector.decisions_per_batch=$dpb ppo.minibatch_size=$mb
+    mv $OUT/metrics.csv $OUT/metrics_$run.csv 2>/dev/null
+  done
+elif [ "${PHASE:-1}" = 8 ]; then
   # The collector scaling's peer (the plain agent loop with random goals) on 1 and 16
   # processes, then asynchronous paper-preset training for ASYNC_S seconds, start-up traced.
   lscpu | grep -E "^(Model name|L3)" | tee $OUT/lscpu.txt

@@ -18,6 +18,10 @@ workers then started in 21 s). The workers need nothing from the main module: th
 policy's classes live in navfusion modules (which is also why this is a module of its own —
 `python -m navfusion.rl.train` makes that module `__main__`).
 
+A process worker's policy on a GPU (`policy_device: cuda`) runs as a `DevicePolicy`: TorchRL
+shares the weights in CPU memory and each worker copies them to its GPU copy at every call.
+With TorchRL's own CUDA weight sharing, 16 workers took ~159 s to start on the GPU machine.
+
 Set NAVFUSION_TRACE_STARTUP=1 to see how long each worker's start took in the trainer, and
 when each worker starts building its env, has built it, and has done its first reset
 (wall-clock seconds on stderr).
@@ -37,7 +41,9 @@ with warnings.catch_warnings():
     warnings.simplefilter("ignore", DeprecationWarning)  # torchrl's import-time notices
     from torchrl.collectors import Collector
 
+from navfusion.rl.device_policy import DevicePolicy
 from navfusion.rl.env import make_env
+from navfusion.rl.profiling import start_worker_profile
 from navfusion.rl.startup import trace_startup, tracing
 
 BACKENDS = ("direct", "process", "ray")
@@ -61,12 +67,15 @@ def make_collector(collector_cfg: dict, env_cfg: dict, policy):
         raise ValueError(f"collector.decisions_per_batch={per_batch} must be a positive multiple of "
                          + (f"num_collectors x env.num_worlds = {workers} x {worlds}" if sync else
                             f"env.num_worlds = {worlds} (sync=false: each batch is one worker's)"))
-    kwargs = dict(frames_per_batch=per_batch, total_frames=-1, policy_device=collector_cfg["policy_device"],
+    policy_device = torch.device(collector_cfg["policy_device"])
+    kwargs = dict(frames_per_batch=per_batch, total_frames=-1, policy_device=policy_device,
                   env_device="cpu", storing_device="cpu", auto_register_policy_transforms=False, trust_policy=True)
     if backend == "direct":
         return Collector(partial(make_env, env_cfg), policy, backend="direct", **kwargs)
     factories = [partial(make_worker_env, env_cfg, w, workers) for w in range(workers)]
     if backend == "process":
+        if policy_device.type != "cpu":  # weights through CPU shared memory (see DevicePolicy)
+            policy, kwargs["policy_device"] = DevicePolicy(policy, policy_device), torch.device("cpu")
         with _main_module_hidden(), _traced_process_starts():
             return Collector(factories, policy, backend="process", sync=sync, **kwargs)
     import ray
@@ -89,6 +98,7 @@ def make_worker_env(env_cfg: dict, worker: int, num_workers: int):
     """A collector worker's env: one thread for numpy and torch (the workers share the cores),
     its own houses and its own torch seed for the policy's samples."""
     os.environ["OPENBLAS_NUM_THREADS"] = "1"
+    start_worker_profile(worker)
     trace_startup(f"worker {worker}: building its env")
     torch.set_num_threads(1)
     torch.manual_seed(int(env_cfg.get("seed", 0)) * 1009 + worker)

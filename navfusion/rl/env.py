@@ -44,6 +44,7 @@ from navfusion.agent import AgentConfig, make_agent
 from navfusion.agent.goals import num_goals
 from navfusion.agent.identification import THRESHOLD_SETS
 from navfusion.planning import STOP
+from navfusion.rl import profiling
 from navfusion.rl.startup import trace_startup
 from navfusion.sim.categories import get_category_set
 from navfusion.sim.world import ObjectNavWorld, WorldConfig
@@ -312,6 +313,7 @@ class NavMacroEnv(EnvBase):
         return r_e, r_i, done, terminated, steps, metrics
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        profiling.tick()  # an opt-in worker profile's periodic dump (navfusion.rl.profiling)
         N = self.num_worlds
         a_e = tensordict.get(("explore", "action")).reshape(N).tolist()
         a_i = tensordict.get(("identify", "action")).reshape(N).tolist()

@@ -48,7 +48,8 @@ from navfusion.rl.startup import trace_startup  # noqa: E402
 
 # Keys of the config that define a run: a resumed run must match them.
 RUN_KEYS = ("env", "model", "ppo", "seed")
-CSV_COLUMNS = ("iteration", "frames", "decisions", "episodes", "wall_s", "frames_per_s", "collect_s", "update_s", "lr",
+CSV_COLUMNS = ("iteration", "frames", "decisions", "episodes", "wall_s", "frames_per_s", "collect_s", "update_s",
+               "to_device_s", "gae_s", "ppo_s", "sync_s", "ppo_steps", "lr",
                "success_recent", "spl_recent", "reward_explore", "reward_identify", "loss_explore",
                "loss_identify", "entropy_explore", "entropy_identify", "eval_success", "eval_spl",
                "eval_soft_spl", "eval_dts")
@@ -161,9 +162,11 @@ def train(cfg) -> dict:
         for group in optimizer.param_groups:
             group["lr"] = lr
         data = data.to(device)
+        t_moved = _synchronized(device)
         with torch.no_grad():  # advantages once per batch, as in CleanRL
             for h in HEADS:
                 advantages[h](data)
+        t_gae = _synchronized(device)
         buffer.empty()
         buffer.extend(drop_hidden(data).reshape(-1))  # see make_losses
         # Summed on the device and read once per iteration: a float() per minibatch would make
@@ -186,13 +189,17 @@ def train(cfg) -> dict:
                     torch.nn.utils.clip_grad_norm_(heads[h].parameters(), ppo["max_grad_norm"])
                 optimizer.step()
                 steps += 1
+        t_ppo = _synchronized(device)
         _sync_weights(heads, collect_heads, collector)
 
         # ------------------------------------------------------------ log, eval, checkpoint
         t_updated = time.perf_counter()
         row = {"iteration": iteration, "frames": frames, "decisions": decisions, "episodes": episodes,
                "wall_s": t_updated - t_start, "frames_per_s": new_frames / (t_updated - t_iter),
-               "collect_s": t_collected - t_iter, "update_s": t_updated - t_collected, "lr": lr,
+               "collect_s": t_collected - t_iter, "update_s": t_updated - t_collected,
+               # the update's parts: batch to the device, GAE, the PPO steps, the weight sync
+               "to_device_s": t_moved - t_collected, "gae_s": t_gae - t_moved, "ppo_s": t_ppo - t_gae,
+               "sync_s": t_updated - t_ppo, "ppo_steps": steps, "lr": lr,
                "success_recent": _mean(recent, "success"), "spl_recent": _mean(recent, "spl"),
                **{f"reward_{h}": float(nxt.get((h, "reward")).mean()) for h in HEADS},
                **{k: float(v) / max(steps, 1) for k, v in sums.items()}}
@@ -250,6 +257,13 @@ def evaluate(heads, env_cfg: dict, eval_cfg: dict, seed: int, device) -> list[di
         torch.set_num_threads(threads)
         heads.train(was_training)
         env.close()
+
+
+def _synchronized(device: torch.device) -> float:
+    """time.perf_counter() once the work queued on `device` is done (for the update's parts)."""
+    if device.type == "cuda":
+        torch.cuda.synchronize(device)
+    return time.perf_counter()
 
 
 def _sync_weights(heads, collect_heads, collector) -> None:
@@ -326,11 +340,15 @@ def _log(logger, path: Path, row: dict, frames: int) -> None:
             if k not in ("iteration", "frames") and math.isfinite(v):
                 logger.log_scalar(k, v, step=frames)
     new = not path.exists()
+    columns = CSV_COLUMNS
+    if not new:  # a resumed run keeps the file's columns (an older version may have written fewer)
+        with open(path, newline="") as f:
+            columns = next(csv.reader(f), None) or CSV_COLUMNS
     with open(path, "a", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=CSV_COLUMNS, extrasaction="ignore")
+        writer = csv.DictWriter(f, fieldnames=columns, extrasaction="ignore")
         if new:
             writer.writeheader()
-        writer.writerow({k: row.get(k, "") for k in CSV_COLUMNS})
+        writer.writerow({k: row.get(k, "") for k in columns})
 
 
 def _summary_text(s: dict) -> str:
