@@ -130,6 +130,20 @@ def test_episodes_are_deterministic(world):
     assert other != episodes
 
 
+def test_the_regions_handed_out_equal_fresh_goal_regions(world):
+    house, grid, episodes = world
+    regions = {}
+    again = generate_episodes(house, grid, 50, "mp3d21", "val", seed=0, regions=regions)
+    assert again == episodes  # asking for the regions changes nothing
+    present = set(house.instance_category(MP3D).tolist()) - {-1}
+    assert set(regions) == present and {e.target_category for e in episodes} <= present
+    for c, region in regions.items():
+        fresh = goal_region(house, grid, c, MP3D)
+        for field in ("success_mask", "distance", "view_points"):
+            assert np.array_equal(getattr(region, field), getattr(fresh, field)), (c, field)
+        assert region.category == fresh.category and region.mode == fresh.mode
+
+
 def test_gibson_and_habitat_episodes(world):
     house, grid, _ = world
     gib = get_category_set("gibson6")

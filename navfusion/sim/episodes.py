@@ -174,10 +174,12 @@ def goal_region(house: House, grid: NavGrid, category_id: int, category_set="mp3
 def generate_episodes(house: House, grid: NavGrid, n: int, category_set="mp3d21", split: str = "train",
                       seed: int | np.random.Generator = 0, mode: str = "paper", success_distance: float = 1.0,
                       min_geodesic: float = 1.5, max_geodesic: float = 30.0, min_ratio: float = 1.1,
-                      tries: int = 8) -> list[Episode]:
+                      tries: int = 8, regions: dict | None = None) -> list[Episode]:
     """`n` episodes in `house`, balanced over the categories present (see the module docstring).
     seed: an int (combined with the house seed) or a Generator. Fewer than n episodes come back
-    only if no category admits a start that passes the filters."""
+    only if no category admits a start that passes the filters. regions: a dict that receives
+    the GoalRegion computed for each category present (key: category id), the same as
+    `goal_region(house, grid, c, category_set, mode, success_distance)`."""
     cs = _category_set(category_set)
     if isinstance(n, bool) or int(n) != n or n < 0:
         raise ValueError(f"n must be an integer >= 0, got {n!r}")
@@ -199,6 +201,8 @@ def generate_episodes(house: House, grid: NavGrid, n: int, category_set="mp3d21"
     pool = []
     for c in cats:
         region = goal_region(house, grid, c, cs, mode, success_distance, _footprints=footprints)
+        if regions is not None:
+            regions[c] = region
         if not region.success_mask.any():
             continue
         d = region.distance

@@ -133,10 +133,13 @@ class _HouseCache:
 
         self.house = house
         self.grid = build_navgrid(house, agent_radius=AGENT_RADIUS_M)
+        self._goals = {}  # (category, success mode, success distance) -> GoalRegion
         if episodes is None:  # generate_episodes mixes the house seed into config.seed
+            regions = {}  # it computes every category's region: kept for the episodes' goals
             episodes = generate_episodes(house, self.grid, config.episodes_per_house, category_set,
                                          config.split, config.seed, mode=config.success_mode,
-                                         success_distance=config.success_distance)
+                                         success_distance=config.success_distance, regions=regions)
+            self._goals = {(c, config.success_mode, float(config.success_distance)): r for c, r in regions.items()}
             if not episodes:
                 raise RuntimeError(f"house {house.seed} admits no {category_set.name} episode")
         self.episodes = episodes
@@ -150,7 +153,6 @@ class _HouseCache:
             # Non-goal objects are then mistaken for what they resemble (a stool for a chair).
             kwargs.setdefault("instance_kinds", [o.kind for o in house.objects])
         self.predictor = make_predictor(config.predictor, category_set, seed=house.seed, **kwargs)
-        self._goals = {}
         self._category_set = category_set
 
     def goal(self, episode):
