@@ -16,7 +16,8 @@
 #            CPU and then on CUDA (collect_cpu.txt, collect_cuda.txt; POLICY_S seconds each).
 #   PHASE=5  PHASE=3's speed measurements without training (the bare agent and collection
 #            scaling, synchronous and asynchronous), then PHASE=4.
-#   PHASE=9  PHASE=8's peer scaling, then two asynchronous trainings (TRAIN9_S seconds each; DPB_A/MB_A
+#   PHASE=9  PHASE=8's peer scaling, collection scaling 1 -> 16 with the workers' policy on CUDA
+#            (collect_scaling_cuda.txt), then two asynchronous trainings (TRAIN9_S seconds each; DPB_A/MB_A
 #            and DPB_B/MB_B decisions per batch / minibatch) with worker 0 profiled
 #            (navfusion.rl.profiling: prof_A/worker0.prof, prof_B/worker0.prof) and the update's parts
 #            in metrics_A.csv / metrics_B.csv.
@@ -92,6 +93,8 @@ if [ "${PHASE:-1}" = 9 ]; then
   : ${DPB_A:=60} ${MB_A:=32} ${DPB_B:=120} ${MB_B:=64}
   lscpu | grep -E "^(Model name|L3)" | tee $OUT/lscpu.txt
   [ "${PEER_S:-90}" != 0 ] && timeout ${PEER_S:-90} python $REPO/benchmarks/agent_scaling.py --workers 1,16 --peer ${PEER_FRAMES:-1500} | tee $OUT/peer_scaling.txt
+  [ "${CUDA_SCALING_S:-100}" != 0 ] && NAVFUSION_TRACE_STARTUP=1 timeout ${CUDA_SCALING_S:-100} python $REPO/benchmarks/bench_collect.py \
+    --scaling 1,16 --frames ${SCALING_FRAMES:-4800} --async --policy-device cuda 2>&1 | grep -E "^k=|started in" | tee $OUT/collect_scaling_cuda.txt
   for run in A B; do
     dpb=DPB_$run mb=MB_$run; dpb=${!dpb}; mb=${!mb}
     [ "$dpb" = 0 ] && continue
