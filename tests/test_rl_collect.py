@@ -125,11 +125,12 @@ def test_a_process_worker_runs_a_device_policy():
             for p in heads.parameters():
                 p.mul_(0.0)  # all-zero logits: both heads then sample uniformly, and log-probs say so
         col.update_policy_weights_()
-        second = next(it)
+        next(it)  # the worker may have begun this batch before the update
+        third = next(it)
     finally:
         col.shutdown()
     assert first.batch_size == (1, 4) and first["explore", "action"].dtype == torch.int64
-    assert torch.allclose(second["explore", "action_log_prob"], torch.full((1, 4), -torch.log(torch.tensor(4.0)).item()))
+    assert torch.allclose(third["explore", "action_log_prob"], torch.full((1, 4), -torch.log(torch.tensor(4.0)).item()))
 
 
 def test_an_opted_in_worker_writes_its_profile(monkeypatch, tmp_path):
