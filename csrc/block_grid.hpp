@@ -206,13 +206,23 @@ class BlockGrid {
     const int64_t off = int64_t(1) << 20, mask = (int64_t(1) << 21) - 1;  // as in pack()
     const int64_t kz0 = ((lo[2] >> kBrickBits) + off) & mask, kz1 = ((hi[2] >> kBrickBits) + off) & mask;
     int n = 0;
+    // The bricks from the directory when the ball's bricks all lie in its box (nearly always).
+    const int64_t ux0 = ((lo[0] >> kBrickBits) + off) & mask, ux1 = ((hi[0] >> kBrickBits) + off) & mask;
+    const int64_t uy0 = ((lo[1] >> kBrickBits) + off) & mask, uy1 = ((hi[1] >> kBrickBits) + off) & mask;
+    const bool in_dir = ux0 >= dir_lo_[0] && ux1 < dir_lo_[0] + dir_n_[0] && uy0 >= dir_lo_[1] &&
+                        uy1 < dir_lo_[1] + dir_n_[1] && kz0 >= dir_lo_[2] && kz1 < dir_lo_[2] + dir_n_[2];
+    const int64_t sx = int64_t(dir_n_[1]) * dir_n_[2], sy = dir_n_[2];
+    const int64_t dza = kz0 - dir_lo_[2], dzb = kz1 - dir_lo_[2];
     for (int64_t bx = lo[0]; bx <= hi[0]; ++bx) {
       const int64_t kx = ((bx >> kBrickBits) + off) & mask;
       const double gx2 = g2[0][bx - lo[0]];
+      const int64_t tx = (kx - dir_lo_[0]) * sx;
       for (int64_t by = lo[1]; by <= hi[1]; ++by) {
-        const int64_t kxy = kx << 42 | (((by >> kBrickBits) + off) & mask) << 21;
-        const int32_t* rowa = find_brick_row_cached(kxy | kz0);
-        const int32_t* rowb = find_brick_row_cached(kxy | kz1);
+        const int64_t ky = ((by >> kBrickBits) + off) & mask;
+        const int64_t kxy = kx << 42 | ky << 21;
+        const int64_t txy = tx + (ky - dir_lo_[1]) * sy;
+        const int32_t* rowa = in_dir ? dir_[size_t(txy + dza)] : find_brick_row_cached(kxy | kz0);
+        const int32_t* rowb = in_dir ? dir_[size_t(txy + dzb)] : find_brick_row_cached(kxy | kz1);
         const int col = local_index(bx, by, 0);
         const __m256i a = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(rowa + col));
         const __m256i b = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(rowb + col));
@@ -367,6 +377,10 @@ class BlockGrid {
     const __m256d one = _mm256_set1_pd(1.0), minus_one = _mm256_set1_pd(-1.0);
     const __m128i off = _mm_set1_epi32(1 << 20), mask = _mm_set1_epi32((1 << 21) - 1), lmask = _mm_set1_epi32(kBrickSide - 1);
     const double r2 = (r + kEps) * (r + kEps);
+    const __m128i dlo = _mm_setr_epi32(dir_lo_[0], dir_lo_[1], dir_lo_[2], 0);
+    const __m128i dn = _mm_setr_epi32(dir_n_[0], dir_n_[1], dir_n_[2], 0);
+    const __m128i dstride = _mm_setr_epi32(dir_n_[1] * dir_n_[2], dir_n_[2], 1, 0);
+    const __m128i minus1 = _mm_set1_epi32(-1);
     for (int b = 0; b < m; ++b) {
       const float* p = points + 3 * b;
       const __m256d P = _mm256_set_pd(0.0, double(p[2]), double(p[1]), double(p[0]));
@@ -388,6 +402,27 @@ class BlockGrid {
       _mm_store_si128(reinterpret_cast<__m128i*>(lc[1]), _mm_and_si128(k1, lmask));
       const double gx = g2a[0], gy = g2a[1], gz = g2a[2];
       const double g2m[8] = {0.0, gz, gy, gy + gz, gx, gx + gz, gx + gy, gx + gy + gz};
+      // The bricks from the directory when all of them lie in its box (nearly always): per
+      // axis the two offsets into it, and per candidate one sum and one read.
+      const __m128i D0 = _mm_sub_epi32(_mm_load_si128(reinterpret_cast<const __m128i*>(part[0])), dlo);
+      const __m128i D1 = _mm_sub_epi32(_mm_load_si128(reinterpret_cast<const __m128i*>(part[1])), dlo);
+      const __m128i in = _mm_and_si128(_mm_and_si128(_mm_cmpgt_epi32(D0, minus1), _mm_cmpgt_epi32(dn, D0)),
+                                       _mm_and_si128(_mm_cmpgt_epi32(D1, minus1), _mm_cmpgt_epi32(dn, D1)));
+      if (__builtin_expect((_mm_movemask_epi8(in) & 0x0fff) == 0x0fff, 1)) {
+        alignas(16) int32_t t[2][4];
+        _mm_store_si128(reinterpret_cast<__m128i*>(t[0]), _mm_mullo_epi32(D0, dstride));
+        _mm_store_si128(reinterpret_cast<__m128i*>(t[1]), _mm_mullo_epi32(D1, dstride));
+        const int32_t* const* dir = dir_.data();
+#pragma GCC unroll 8
+        for (int c = 0; c < 8; ++c) {
+          const int ix = (c >> 2) & 1, iy = (c >> 1) & 1, iz = c & 1;
+          const int32_t* row = dir[t[ix][0] + t[iy][1] + t[iz][2]];
+          const int local = lc[ix][0] << (2 * kBrickBits) | lc[iy][1] << kBrickBits | lc[iz][2];
+          slots[b][c] = (g2m[c] <= r2 ? row : empty_brick_) + local;
+          __builtin_prefetch(slots[b][c]);
+        }
+        continue;
+      }
 #pragma GCC unroll 8
       for (int c = 0; c < 8; ++c) {
         const int ix = (c >> 2) & 1, iy = (c >> 1) & 1, iz = c & 1;
@@ -443,7 +478,7 @@ class BlockGrid {
 
   size_t nbytes() const {
     return bricks_.nbytes() + chunks_.nbytes() + table_keys_.capacity() * sizeof(int64_t) +
-           table_vals_.capacity() * sizeof(int32_t);
+           table_vals_.capacity() * sizeof(int32_t) + dir_.capacity() * sizeof(const int32_t*);
   }
 
   void clear() {
@@ -453,6 +488,7 @@ class BlockGrid {
     table_keys_.assign(kInitialTable, kEmptyKey);
     table_vals_.assign(kInitialTable, -1);
     std::fill(cache_keys_, cache_keys_ + (1 << kCacheBits), kEmptyKey);
+    dir_reset();
   }
 
  private:
@@ -586,6 +622,7 @@ class BlockGrid {
     int32_t* slots = bricks_.push_row();
     std::fill(slots, slots + kBrickBlocks, -1);
     place(key, b);
+    dir_add(key, slots);
     const size_t h = cache_slot(key);  // a cached absence of this brick ends here
     cache_keys_[h] = key;
     cache_rows_[h] = slots;
@@ -598,6 +635,69 @@ class BlockGrid {
     while (table_keys_[i] != kEmptyKey) i = (i + 1) & mask;
     table_keys_[i] = key;
     table_vals_[i] = val;
+  }
+
+  // The brick directory: a dense box of slot-row pointers (the empty brick's where there is
+  // none), indexed by brick coordinates in pack()'s offset form u = (k + 2^20) mod 2^21 per
+  // axis: dir_[(ux - lo_x) * n_y * n_z + (uy - lo_y) * n_z + (uz - lo_z)]. Every brick lies
+  // in the box, so a coordinate outside it is a missing brick. The box covers the bricks with
+  // a margin (a quarter of its extent + 1 per side, so growth rebuilds it rarely); a box over
+  // kDirCap entries is not kept (then n = 0 and every lookup takes the hash path).
+  static int64_t dir_cap(size_t bricks) { return 4096 + 16 * int64_t(bricks); }
+  void dir_add(int64_t key, const int32_t* row) {
+    const int64_t mask = (int64_t(1) << 21) - 1;
+    const int64_t u[3] = {(key >> 42) & mask, (key >> 21) & mask, key & mask};
+    bool in = !dir_off_ && dir_n_[0] > 0;
+    for (int a = 0; a < 3; ++a) in = in && u[a] >= dir_lo_[a] && u[a] < dir_lo_[a] + dir_n_[a];
+    if (in) {
+      for (int a = 0; a < 3; ++a) {
+        dir_blo_[a] = std::min<int32_t>(dir_blo_[a], int32_t(u[a]));
+        dir_bhi_[a] = std::max<int32_t>(dir_bhi_[a], int32_t(u[a]));
+      }
+      dir_[size_t(((u[0] - dir_lo_[0]) * dir_n_[1] + (u[1] - dir_lo_[1])) * dir_n_[2] + (u[2] - dir_lo_[2]))] = row;
+      return;
+    }
+    if (dir_off_) return;
+    int64_t lo[3], hi[3];  // the bricks' own box, then with the margin
+    for (int a = 0; a < 3; ++a) {
+      lo[a] = dir_n_[0] > 0 ? std::min<int64_t>(dir_blo_[a], u[a]) : u[a];
+      hi[a] = dir_n_[0] > 0 ? std::max<int64_t>(dir_bhi_[a], u[a]) : u[a];
+      dir_blo_[a] = int32_t(lo[a]);
+      dir_bhi_[a] = int32_t(hi[a]);
+    }
+    int64_t n[3], vol = 1;
+    for (int margin_div = 4; margin_div > 0; margin_div = margin_div == 4 ? 1 << 20 : 0) {
+      vol = 1;
+      for (int a = 0; a < 3; ++a) {
+        const int64_t m = 1 + (hi[a] - lo[a] + 1) / margin_div;
+        const int64_t l = std::max<int64_t>(0, lo[a] - m), h = std::min<int64_t>(mask, hi[a] + m);
+        n[a] = h - l + 1;
+        dir_lo_[a] = int32_t(l);
+        vol *= n[a];
+      }
+      if (vol <= dir_cap(bricks_.size())) break;
+    }
+    if (vol > dir_cap(bricks_.size())) {  // too sparse for a dense box: the hash path only
+      dir_off_ = true;
+      dir_n_[0] = dir_n_[1] = dir_n_[2] = 0;
+      std::vector<const int32_t*>().swap(dir_);
+      return;
+    }
+    for (int a = 0; a < 3; ++a) dir_n_[a] = int32_t(n[a]);
+    dir_.assign(size_t(vol), empty_brick_);
+    for (size_t i = 0; i < table_keys_.size(); ++i)
+      if (table_keys_[i] != kEmptyKey) {
+        const int64_t k = table_keys_[i];
+        const int64_t v[3] = {(k >> 42) & mask, (k >> 21) & mask, k & mask};
+        dir_[size_t(((v[0] - dir_lo_[0]) * dir_n_[1] + (v[1] - dir_lo_[1])) * dir_n_[2] + (v[2] - dir_lo_[2]))] =
+            bricks_.row(size_t(table_vals_[i]));
+      }
+  }
+  void dir_reset() {
+    dir_off_ = false;
+    dir_n_[0] = dir_n_[1] = dir_n_[2] = 0;
+    dir_lo_[0] = dir_lo_[1] = dir_lo_[2] = 0;
+    std::vector<const int32_t*>().swap(dir_);
   }
 
   void rehash(size_t capacity) {
@@ -621,6 +721,10 @@ class BlockGrid {
   int32_t empty_brick_[kBrickBlocks];  // every block empty: the row of a missing brick
   std::vector<int64_t> table_keys_;
   std::vector<int32_t> table_vals_;
+  std::vector<const int32_t*> dir_;  // the brick directory (dir_add)
+  int32_t dir_lo_[3] = {0, 0, 0}, dir_n_[3] = {0, 0, 0};
+  int32_t dir_blo_[3] = {0, 0, 0}, dir_bhi_[3] = {0, 0, 0};  // the box of the bricks themselves
+  bool dir_off_ = false;
 };
 
 }  // namespace navfusion
