@@ -146,6 +146,10 @@ class PointMap {
 
   PointMapConfig cfg_;
   int M_;
+  // The pages of the stores below once the map is large (first, so that it outlives them).
+  PageArena arena_;
+  bool arena_tried_ = false;
+  void maybe_use_huge_pages();
   float merge2_, link_lo2_, link_hi2_;  // squared radii, float32
   BlockGrid grid_;
   RowStore<float> xyz_;          // P rows of 3
