@@ -100,8 +100,11 @@ class BlockGrid {
   // Adds point `id` at (x, y, z) to its block.
   void insert(int32_t id, float x, float y, float z) {
     const int64_t bx = block_of(x), by = block_of(y), bz = block_of(z);
-    const int32_t brick = find_or_add_brick(bx >> kBrickBits, by >> kBrickBits, bz >> kBrickBits);
-    int32_t& head = bricks_.row(brick)[local_index(bx, by, bz)];
+    // The brick's slot row from the directory where it has one (no hash probe), else found
+    // or added through the table.
+    int32_t* slots = dir_slots(bx >> kBrickBits, by >> kBrickBits, bz >> kBrickBits);
+    if (!slots) slots = bricks_.row(find_or_add_brick(bx >> kBrickBits, by >> kBrickBits, bz >> kBrickBits));
+    int32_t& head = slots[local_index(bx, by, bz)];
     if (head < 0 || chunks_[head].count == Chunk::kCapacity) {
       // A full (or missing) head chunk gets a fresh chunk in front of it.
       const int32_t c = add_empty_chunk();
@@ -704,6 +707,19 @@ class BlockGrid {
         dir_[size_t(((v[0] - dir_lo_[0]) * dir_n_[1] + (v[1] - dir_lo_[1])) * dir_n_[2] + (v[2] - dir_lo_[2]))] =
             bricks_.row(size_t(table_vals_[i]));
       }
+  }
+  // The slot row of the existing brick (kx, ky, kz) from the directory, or nullptr (outside
+  // its box, or no such brick).
+  int32_t* dir_slots(int64_t kx, int64_t ky, int64_t kz) {
+    const int64_t off = int64_t(1) << 20, mask = (int64_t(1) << 21) - 1;  // as in pack()
+    const int64_t u[3] = {(kx + off) & mask, (ky + off) & mask, (kz + off) & mask};
+    int64_t d[3];
+    for (int a = 0; a < 3; ++a) {
+      d[a] = u[a] - dir_lo_[a];
+      if (d[a] < 0 || d[a] >= dir_n_[a]) return nullptr;
+    }
+    const int32_t* row = dir_[size_t((d[0] * dir_n_[1] + d[1]) * dir_n_[2] + d[2])];
+    return row == empty_brick_ ? nullptr : const_cast<int32_t*>(row);
   }
   void dir_reset() {
     dir_off_ = false;
