@@ -2,8 +2,9 @@
 //
 // Space is cut into cubic blocks of side `block_size`; a block is found by its integer key
 // floor(p / block_size). Blocks are grouped into bricks of 8x8x8 blocks; bricks live in an
-// open-addressing hash table, and a brick is a dense table of 512 block heads, so a lookup is one
-// hash probe per brick plus an array read. A block stores its points in a chain of 64-byte
+// open-addressing hash table (and in a dense directory over the box of the bricks, which the
+// hot queries read instead: dir_add), and a brick is a dense table of 512 block heads, so a
+// lookup is one hash probe (or directory read) per brick plus an array read. A block stores its points in a chain of 64-byte
 // chunks (one cache line) of up to 3 points each, coordinates inline, so a radius query reads
 // one line per few points without touching the global point arrays. (With 10 cm blocks and a
 // 4 cm merge radius a block on a surface holds 2-4 points, so bigger chunks waste memory.)

@@ -30,7 +30,9 @@
 //
 // Memory per point: xyz (12 B) + probs (4 M B) + quantised log-probs and self term (64 B for
 // M <= 30, one cache line) + links (32 B) + consistency (4 B) + flags (1 B) + its share of the
-// grid (~20-50 B) + the refresh's scratch (~5 B): 253 B at M = 21 on the benchmark stream.
+// grid (~20-50 B, its brick directory < 1 B) + the refresh's scratch (~5 B) + the resident rest
+// of the last huge page once the map uses them (PageArena, < 2 MB in all): 258.6 B at M = 21
+// on the benchmark stream (252.8 without huge pages).
 #pragma once
 
 #include <cstdint>
