@@ -1084,7 +1084,7 @@ IntegrateStats PointMap::integrate(const float* points, const float* probs, int6
   stats.fused = n - would;
   row_.resize(size_t(M_));
   float* p = row_.data();  // an appended row, normalised
-  constexpr int64_t kAhead = 4;  // fuse targets are known: request their rows early
+  constexpr int64_t kAhead = 8;  // fuse targets are known: request their rows early (4: 5 % slower, 12: slower)
   // Every row may add a point to the dirty list: room is made first, so that a fusion adds
   // its target without a branch on whether the target is newly dirty (about 40 % are, in no
   // predictable pattern); the list is trimmed after the loop.
