@@ -477,12 +477,6 @@ class BlockGrid {
   }
 #endif
 
-  // New pages of the bricks and chunks from `arena` where it hands them out (PageArena).
-  void set_arena(PageArena* arena) {
-    bricks_.set_arena(arena);
-    chunks_.set_arena(arena);
-  }
-
   const Chunk& chunk(int32_t c) const { return chunks_.item(c); }
   void prefetch_chunk(int32_t c) const { __builtin_prefetch(&chunks_.item(c)); }
 
@@ -695,12 +689,6 @@ class BlockGrid {
     }
     for (int a = 0; a < 3; ++a) dir_n_[a] = int32_t(n[a]);
     dir_.assign(size_t(vol), empty_brick_);
-    dir_fill();
-  }
-  // The directory's entries of all bricks.
-  void dir_fill() {
-    if (dir_n_[0] == 0) return;
-    const int64_t mask = (int64_t(1) << 21) - 1;
     for (size_t i = 0; i < table_keys_.size(); ++i)
       if (table_keys_[i] != kEmptyKey) {
         const int64_t k = table_keys_[i];

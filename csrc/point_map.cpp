@@ -788,10 +788,6 @@ constexpr uint8_t kLinksChanged = 2;
 // Coordinates are bounded so that block keys fit the grid's packing (and far below the range
 // where float32 spacing approaches the merge radius).
 constexpr double kMaxCoordinate = 1.0e5;
-// Huge pages for the map's stores from this many points on, when the bytes per point with the
-// slack of one huge page stay within kHugeMaxBytesPerPoint (PointMap::maybe_use_huge_pages).
-constexpr int64_t kHugeMinPoints = 32768;
-constexpr double kHugeMaxBytesPerPoint = 290.0;
 
 }  // namespace
 
@@ -829,11 +825,6 @@ PointMap::PointMap(const PointMapConfig& c)
     throw InputError("max_points must be in [1, 2^31 - 1], got " + std::to_string(c.max_points));
   if (kMaxCoordinate / c.block_size >= double(BlockGrid::kMaxBlockKey))
     throw InputError("block_size is too small for the supported coordinate range (+-1e5 m)");
-  for (auto* st : {&xyz_, &probs_, &consistency_}) st->set_arena(&arena_);
-  qlogp_.set_arena(&arena_);
-  links_.set_arena(&arena_);
-  flags_.set_arena(&arena_);
-  grid_.set_arena(&arena_);
   merge2_ = square32(c.merge_radius);
   link_lo2_ = square32(c.link_radius_min);
   link_hi2_ = square32(c.link_radius_max);
@@ -1109,19 +1100,7 @@ IntegrateStats PointMap::integrate(const float* points, const float* probs, int6
   IPROF(3);
   link_new_points(first_new, static_cast<int32_t>(size()));
   IPROF(4);
-  if (!arena_tried_ && size() >= kHugeMinPoints) maybe_use_huge_pages();
   return stats;
-}
-
-void PointMap::maybe_use_huge_pages() {
-  // New pages from huge pages (PageArena) once the map can carry the resident rest of the
-  // last huge page in its bytes per point: at most kHugeMaxBytesPerPoint then, and less as it
-  // grows (the benchmark stream: from ~80k points on, the agent's stream never). The pages so
-  // far stay where they are (moving them, ~20 MB, cost more than it gained: 8,340 against
-  // 8,569 frames/s, and 8,333 without it).
-  if (double(nbytes() + PageArena::kHuge) > kHugeMaxBytesPerPoint * double(size())) return;
-  arena_tried_ = true;
-  arena_.enable();
 }
 
 IntegrateStats PointMap::integrate_depth(const float* depth, const float* probs, int64_t H, int64_t W,
@@ -1459,10 +1438,11 @@ size_t PointMap::nbytes() const {
   return xyz_.nbytes() + probs_.nbytes() + qlogp_.nbytes() + links_.nbytes() +
          consistency_.nbytes() + flags_.nbytes() +
          dirty_probs_.capacity() * sizeof(int32_t) +
-         grid_.nbytes() + arena_.slack() + scratch + sizeof(*this);
+         grid_.nbytes() + scratch + sizeof(*this);
 }
 
 void PointMap::clear() {
+  grid_.clear();
   xyz_.clear();
   probs_.clear();
   qlogp_.clear();
@@ -1470,11 +1450,6 @@ void PointMap::clear() {
   consistency_.clear();
   flags_.clear();
   dirty_probs_.clear();
-  // The grid's pages are not touched again before grid_.clear() drops them, whose fresh empty
-  // chunk comes from operator new (the arena is off after release()).
-  arena_.release();
-  arena_tried_ = false;
-  grid_.clear();
 }
 
 }  // namespace navfusion

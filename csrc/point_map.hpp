@@ -30,9 +30,8 @@
 //
 // Memory per point: xyz (12 B) + probs (4 M B) + quantised log-probs and self term (64 B for
 // M <= 30, one cache line) + links (32 B) + consistency (4 B) + flags (1 B) + its share of the
-// grid (~20-50 B, its brick directory < 1 B) + the refresh's scratch (~5 B) + the resident rest
-// of the last huge page once the map uses them (PageArena, < 2 MB in all): 258.6 B at M = 21
-// on the benchmark stream (252.8 without huge pages).
+// grid (~20-50 B, its brick directory < 1 B) + the refresh's scratch (~5 B): 252.8 B at M = 21
+// on the benchmark stream.
 #pragma once
 
 #include <cstdint>
@@ -148,10 +147,6 @@ class PointMap {
 
   PointMapConfig cfg_;
   int M_;
-  // The pages of the stores below once the map is large (first, so that it outlives them).
-  PageArena arena_;
-  bool arena_tried_ = false;
-  void maybe_use_huge_pages();
   float merge2_, link_lo2_, link_hi2_;  // squared radii, float32
   BlockGrid grid_;
   RowStore<float> xyz_;          // P rows of 3
