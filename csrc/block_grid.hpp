@@ -4,10 +4,11 @@
 // floor(p / block_size). Blocks are grouped into bricks of 8x8x8 blocks; bricks live in an
 // open-addressing hash table (and in a dense directory over the box of the bricks, which the
 // hot queries read instead: dir_add), and a brick is a dense table of 512 block heads, so a
-// lookup is one hash probe (or directory read) per brick plus an array read. A block stores its points in a chain of 64-byte
-// chunks (one cache line) of up to 3 points each, coordinates inline, so a radius query reads
-// one line per few points without touching the global point arrays. (With 10 cm blocks and a
-// 4 cm merge radius a block on a surface holds 2-4 points, so bigger chunks waste memory.)
+// lookup is one hash probe (or directory read) per brick plus an array read. A block stores
+// its points in a chain of 64-byte chunks (one cache line) of up to 3 points each, coordinates
+// inline, so a radius query reads one line per few points without touching the global point
+// arrays. (With 10 cm blocks and a 4 cm merge radius a block on a surface holds 2-4 points, so
+// bigger chunks waste memory.)
 //
 // Guarantees: the queries visit every stored point q with |q - p| <= r (a conservative
 // superset; callers test the exact distance). Insertion is O(1) amortised; no
@@ -645,8 +646,10 @@ class BlockGrid {
   // none), indexed by brick coordinates in pack()'s offset form u = (k + 2^20) mod 2^21 per
   // axis: dir_[(ux - lo_x) * n_y * n_z + (uy - lo_y) * n_z + (uz - lo_z)]. Every brick lies
   // in the box, so a coordinate outside it is a missing brick. The box covers the bricks with
-  // a margin (a quarter of its extent + 1 per side, so growth rebuilds it rarely); a box over
-  // kDirCap entries is not kept (then n = 0 and every lookup takes the hash path).
+  // a margin (a quarter of their extent + 1 per side, so that growth rebuilds it a logarithmic
+  // number of times); a map whose box would need more than dir_cap() entries (bricks scattered
+  // far apart) has no directory from then on (n = 0: every lookup takes the hash path, as
+  // without it). The benchmark stream's: ~6,500 entries for 1,097 bricks.
   static int64_t dir_cap(size_t bricks) { return 4096 + 16 * int64_t(bricks); }
   void dir_add(int64_t key, const int32_t* row) {
     const int64_t mask = (int64_t(1) << 21) - 1;
@@ -670,16 +673,12 @@ class BlockGrid {
       dir_bhi_[a] = int32_t(hi[a]);
     }
     int64_t n[3], vol = 1;
-    for (int margin_div = 4; margin_div > 0; margin_div = margin_div == 4 ? 1 << 20 : 0) {
-      vol = 1;
-      for (int a = 0; a < 3; ++a) {
-        const int64_t m = 1 + (hi[a] - lo[a] + 1) / margin_div;
-        const int64_t l = std::max<int64_t>(0, lo[a] - m), h = std::min<int64_t>(mask, hi[a] + m);
-        n[a] = h - l + 1;
-        dir_lo_[a] = int32_t(l);
-        vol *= n[a];
-      }
-      if (vol <= dir_cap(bricks_.size())) break;
+    for (int a = 0; a < 3; ++a) {
+      const int64_t m = 1 + (hi[a] - lo[a] + 1) / 4;
+      const int64_t l = std::max<int64_t>(0, lo[a] - m), h = std::min<int64_t>(mask, hi[a] + m);
+      n[a] = h - l + 1;
+      dir_lo_[a] = int32_t(l);
+      vol *= n[a];
     }
     if (vol > dir_cap(bricks_.size())) {  // too sparse for a dense box: the hash path only
       dir_off_ = true;
