@@ -30,7 +30,8 @@
 //
 // Memory per point: xyz (12 B) + probs (4 M B) + quantised log-probs and self term (64 B for
 // M <= 30, one cache line) + links (32 B) + consistency (4 B) + flags (1 B) + its share of the
-// grid (~20-50 B) + the refresh's scratch (~5 B): 253 B at M = 21 on the benchmark stream.
+// grid (~20-50 B, its brick directory < 1 B) + the refresh's scratch (~5 B): 252.8 B at M = 21
+// on the benchmark stream.
 #pragma once
 
 #include <cstdint>
