@@ -138,17 +138,22 @@ def test_an_opted_in_worker_writes_its_profile(monkeypatch, tmp_path):
 
     from navfusion.rl import profiling
 
+    def work():
+        return sum(range(1000))
+
     monkeypatch.setattr(profiling, "_active", {})
     monkeypatch.setenv("NAVFUSION_PROFILE_WORKERS", str(tmp_path))
     monkeypatch.setenv("NAVFUSION_PROFILE_IDS", "1")
     monkeypatch.setenv("NAVFUSION_PROFILE_EVERY", "0")
     profiling.start_worker_profile(0)  # not one of the ids
     assert profiling._active == {}
+    with profiling.section():
+        work()
+    assert not (tmp_path / "worker1.prof").exists()
     profiling.start_worker_profile(1)
-    try:
-        sum(range(1000))
-        profiling.tick()
-    finally:
-        profiling._active["profile"].disable()
+    work()  # outside a section: not recorded
+    with profiling.section():
+        work()
     stats = pstats.Stats(str(tmp_path / "worker1.prof"))
-    assert any(name == "tick" for (_, _, name) in stats.stats)
+    (calls,) = [v for (_, _, name), v in stats.stats.items() if name == "work"]
+    assert calls[1] == 1  # one complete call

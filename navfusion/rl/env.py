@@ -313,7 +313,10 @@ class NavMacroEnv(EnvBase):
         return r_e, r_i, done, terminated, steps, metrics
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
-        profiling.tick()  # an opt-in worker profile's periodic dump (navfusion.rl.profiling)
+        with profiling.section():  # an opt-in worker profile (navfusion.rl.profiling)
+            return self._step_worlds(tensordict)
+
+    def _step_worlds(self, tensordict: TensorDictBase) -> TensorDictBase:
         N = self.num_worlds
         a_e = tensordict.get(("explore", "action")).reshape(N).tolist()
         a_i = tensordict.get(("identify", "action")).reshape(N).tolist()
