@@ -50,6 +50,10 @@ def test_two_iterations_write_checkpoint_metrics_and_summary(trained, capsys):
     assert [int(r["iteration"]) for r in rows] == [1, 2, 2]  # two iterations, then the final evaluation
     assert rows[-1]["eval_spl"] != "" and 0.0 <= float(rows[-1]["eval_spl"]) <= 1.0
     assert float(rows[0]["entropy_explore"]) == pytest.approx(torch.log(torch.tensor(4.0)).item(), abs=0.05)
+    # the update's parts: 8 decisions / minibatch 4 x 2 epochs = 4 PPO steps; the parts add up
+    assert int(rows[0]["ppo_steps"]) == 4
+    parts = sum(float(rows[0][k]) for k in ("to_device_s", "gae_s", "ppo_s", "sync_s"))
+    assert 0 < parts == pytest.approx(float(rows[0]["update_s"]), rel=1e-6, abs=1e-6)
     assert (out / "logs" / "ppo" / "scalars" / "frames_per_s.csv").is_file()
     state = load_checkpoint(out / "checkpoint.pt")
     assert state["iteration"] == 2 and state["frames"] == s["frames"]
@@ -309,3 +313,16 @@ def test_learned_agent_follows_the_world_camera_not_its_categories(trained):
         make_learned_agent(out / "checkpoint.pt", world_config=WorldConfig(category_set="mp3d21"))
     with pytest.raises(TypeError, match="WorldConfig"):
         make_learned_agent(out / "checkpoint.pt", world_config={"category_set": "gibson6"})
+
+
+def test_metrics_of_a_resumed_run_keep_the_files_columns(tmp_path):
+    from navfusion.rl.train import _log
+
+    path = tmp_path / "metrics.csv"
+    path.write_text("iteration,frames,lr\n1,10,0.1\n")  # an older version's columns
+    _log(None, path, {"iteration": 2, "frames": 20, "lr": 0.05, "ppo_s": 1.0}, 20)
+    assert path.read_text().splitlines() == ["iteration,frames,lr", "1,10,0.1", "2,20,0.05"]
+    fresh = tmp_path / "new.csv"
+    _log(None, fresh, {"iteration": 1, "frames": 5, "ppo_s": 1.0}, 5)
+    header, row = list(csv.reader(open(fresh)))
+    assert "ppo_s" in header and row[header.index("ppo_s")] == "1.0"
