@@ -157,3 +157,18 @@ def test_an_opted_in_worker_writes_its_profile(monkeypatch, tmp_path):
     stats = pstats.Stats(str(tmp_path / "worker1.prof"))
     (calls,) = [v for (_, _, name), v in stats.stats.items() if name == "work"]
     assert calls[1] == 1  # one complete call
+
+
+def test_an_impossible_policy_device_is_refused_before_any_worker_starts(monkeypatch):
+    import torch
+
+    from navfusion.rl.collect import make_collector
+
+    cfg = {"backend": "process", "num_collectors": 1, "decisions_per_batch": 4}
+    with pytest.raises(ValueError, match="not a torch device"):
+        make_collector({**cfg, "policy_device": "gpu0"}, ENV_CFG, None)
+    with pytest.raises(ValueError, match="only 'cpu' and 'cuda"):
+        make_collector({**cfg, "policy_device": "meta"}, ENV_CFG, None)
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: False)
+    with pytest.raises(ValueError, match="CUDA is not available"):
+        make_collector({**cfg, "policy_device": "cuda"}, ENV_CFG, None)

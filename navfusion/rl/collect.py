@@ -67,7 +67,7 @@ def make_collector(collector_cfg: dict, env_cfg: dict, policy):
         raise ValueError(f"collector.decisions_per_batch={per_batch} must be a positive multiple of "
                          + (f"num_collectors x env.num_worlds = {workers} x {worlds}" if sync else
                             f"env.num_worlds = {worlds} (sync=false: each batch is one worker's)"))
-    policy_device = torch.device(collector_cfg["policy_device"])
+    policy_device = _policy_device(collector_cfg["policy_device"])
     kwargs = dict(frames_per_batch=per_batch, total_frames=-1, policy_device=policy_device,
                   env_device="cpu", storing_device="cpu", auto_register_policy_transforms=False, trust_policy=True)
     if backend == "direct":
@@ -92,6 +92,19 @@ def make_collector(collector_cfg: dict, env_cfg: dict, policy):
                           backend_options={"remote_configs": remote, "collector_kwargs": inner}, **kwargs)
     collector.update_policy_weights_(policy)  # Ray's weight sync starts with a first explicit push
     return collector
+
+
+def _policy_device(name) -> torch.device:
+    """collector.policy_device as a torch.device that this machine has."""
+    try:
+        device = torch.device(name)
+    except (RuntimeError, TypeError):
+        raise ValueError(f"collector.policy_device={name!r} is not a torch device; expected 'cpu' or 'cuda[:k]'") from None
+    if device.type == "cuda" and not torch.cuda.is_available():
+        raise ValueError(f"collector.policy_device={name!r}, but CUDA is not available on this machine")
+    if device.type not in ("cpu", "cuda"):
+        raise ValueError(f"collector.policy_device={name!r}: only 'cpu' and 'cuda[:k]' are supported")
+    return device
 
 
 def make_worker_env(env_cfg: dict, worker: int, num_workers: int):
