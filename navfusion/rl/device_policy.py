@@ -5,7 +5,8 @@
 
 With `policy_device="cuda"` TorchRL's process collector shares the weights as CUDA tensors:
 each worker then sets up CUDA while it is being started, and on the GPU machine 16 workers
-took ~159 s to start against ~21 s with the policy on the CPU (benchmarks/README.md). Here
+took ~159 s to start against ~21 s with the policy on the CPU; with this wrapper, 17-19 s
+(benchmarks/README.md, 2026-12-12 22:20). Here
 TorchRL keeps its CPU path (weights in CPU shared memory, synced in place), and each worker
 runs a copy of the policy on `device`, made at its first call, with the CPU weights copied
 into it before every call (~0.8M parameters: ~3 MB per call, against ~3.4 MB of
