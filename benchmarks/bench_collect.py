@@ -34,7 +34,7 @@ import torch  # noqa: E402
 from navfusion.agent import make_agent  # noqa: E402
 from navfusion.rl.env import decision_seed, make_env, policy_inputs  # noqa: E402
 from navfusion.rl.networks import make_heads, make_policy  # noqa: E402
-from navfusion.rl.train import make_collector  # noqa: E402
+from navfusion.rl.collect import make_collector  # noqa: E402
 from navfusion.sim.world import ObjectNavWorld  # noqa: E402
 
 

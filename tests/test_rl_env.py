@@ -253,18 +253,3 @@ def test_policy_writes_both_heads(env):
     with pytest.raises(ValueError, match="num_explore_actions"):
         make_heads(6, 1, 10)
 
-
-def test_tensor_module_writes_what_tensordict_module_writes(env):
-    from tensordict.nn import TensorDictModule
-
-    from navfusion.rl.networks import TensorModule
-
-    td = env.reset()
-    net = torch.nn.Linear(td["extra"].shape[-1], 3)
-    for kwargs in ({}, {"inplace": False}, {"inplace": "empty"}):
-        ours = TensorModule(net, in_keys=["extra"], out_keys=[("h", "y")], **kwargs)(td.clone())
-        theirs = TensorDictModule(net, in_keys=["extra"], out_keys=[("h", "y")], **kwargs)(td.clone())
-        assert set(ours.keys(True, True)) == set(theirs.keys(True, True)), kwargs
-        assert torch.equal(ours["h", "y"], theirs["h", "y"])
-    with pytest.raises(RuntimeError, match="more out_keys"):
-        TensorModule(net, in_keys=["extra"], out_keys=["a", "b"])(td.clone())

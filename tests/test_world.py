@@ -323,3 +323,19 @@ def test_schedule_wraps_around_the_split():
     w.reset(seed=0)
     assert w.house.seed == wrapped
     w.close()
+
+
+def test_a_house_computes_its_goal_regions_once(monkeypatch):
+    # generate_episodes hands its regions to the house cache: no episode computes one again
+    import navfusion.sim.episodes as episodes
+
+    w = ObjectNavWorld(WorldConfig(split="train", width=64, height=48, episodes_per_house=10))
+    w.reset(seed=0)
+
+    def again(*args, **kwargs):
+        raise AssertionError("a goal region was computed again")
+
+    monkeypatch.setattr(episodes, "goal_region", again)
+    for k in range(1, 10):
+        w.reset(seed=k)
+    w.close()

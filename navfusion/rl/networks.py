@@ -23,7 +23,6 @@ from __future__ import annotations
 from dataclasses import dataclass, fields
 
 import torch
-from tensordict import TensorDict
 from tensordict.nn import TensorDictModule, TensorDictSequential
 from torch import nn
 from torchrl.modules import ProbabilisticActor
@@ -151,38 +150,10 @@ class IdentificationTrunk(nn.Module):
         return self.hidden(torch.cat([self.points(points), self.extra(extra, target)], dim=-1))
 
 
-class TensorModule(TensorDictModule):
-    """A TensorDictModule whose module returns tensors, written into the tensordict as they are.
-
-    tensordict 0.14's TensorDictModule passes every output through `TensorDict.from_any`, which
-    returns a tensor unchanged but first calls `importlib.util.find_spec("pandas")`: a search
-    of sys.path (~40 stat calls, ~0.2 ms) for each output wherever pandas is not imported, six
-    times per PPO step of the two heads (~1 ms of a ~12 ms step of a tiny model on the CPU)."""
-
-    def _write_to_tensordict(self, tensordict, tensors, tensordict_out=None, out_keys=None):
-        if not all(isinstance(t, torch.Tensor) for t in tensors):
-            return super()._write_to_tensordict(tensordict, tensors, tensordict_out, out_keys)
-        if out_keys is None:
-            out_keys = self.out_keys_source
-        if len(tensors) != len(out_keys):
-            return super()._write_to_tensordict(tensordict, tensors, tensordict_out, out_keys)  # its errors
-        if tensordict_out is None:
-            if self.inplace is True:
-                tensordict_out = tensordict
-            elif self.inplace == "empty":
-                tensordict_out = tensordict.empty()
-            else:
-                tensordict_out = TensorDict()
-        for key, tensor in zip(out_keys, tensors):
-            if key != "_":
-                tensordict_out.set(key, tensor)
-        return tensordict_out
-
-
 def _head(name: str, trunk: nn.Module, in_keys: list, hidden: int, num_actions: int) -> nn.ModuleDict:
-    trunk_module = TensorModule(trunk, in_keys=in_keys, out_keys=[(name, "hidden")])
-    logits = TensorModule(nn.Linear(hidden, num_actions), in_keys=[(name, "hidden")], out_keys=[(name, "logits")])
-    value = TensorModule(nn.Linear(hidden, 1), in_keys=[(name, "hidden")], out_keys=[(name, "state_value")])
+    trunk_module = TensorDictModule(trunk, in_keys=in_keys, out_keys=[(name, "hidden")])
+    logits = TensorDictModule(nn.Linear(hidden, num_actions), in_keys=[(name, "hidden")], out_keys=[(name, "logits")])
+    value = TensorDictModule(nn.Linear(hidden, 1), in_keys=[(name, "hidden")], out_keys=[(name, "state_value")])
     # Small initial logits: both policies start close to uniform.
     nn.init.normal_(logits.module.weight, std=0.01)
     nn.init.zeros_(logits.module.bias)

@@ -122,6 +122,11 @@ class WorldConfig:
         return cls(**dict(d))
 
 
+def _goal_key(category, mode, success_distance) -> tuple:
+    """The key of a house's goal region: its category, success mode and success distance."""
+    return int(category), str(mode), float(success_distance)
+
+
 class _HouseCache:
     """Everything that depends only on the house: grid, episodes, renderer, motion, goals."""
 
@@ -139,7 +144,7 @@ class _HouseCache:
             episodes = generate_episodes(house, self.grid, config.episodes_per_house, category_set,
                                          config.split, config.seed, mode=config.success_mode,
                                          success_distance=config.success_distance, regions=regions)
-            self._goals = {(c, config.success_mode, float(config.success_distance)): r for c, r in regions.items()}
+            self._goals = {_goal_key(r.category, r.mode, r.success_distance): r for r in regions.values()}
             if not episodes:
                 raise RuntimeError(f"house {house.seed} admits no {category_set.name} episode")
         self.episodes = episodes
@@ -159,7 +164,7 @@ class _HouseCache:
         """The GoalRegion of `episode` (its category, success mode and distance), cached."""
         from navfusion.sim.episodes import goal_region
 
-        key = (episode.target_category, episode.success_mode, episode.success_distance)
+        key = _goal_key(episode.target_category, episode.success_mode, episode.success_distance)
         region = self._goals.get(key)
         if region is None:
             region = self._goals[key] = goal_region(self.house, self.grid, episode.target_category,
