@@ -120,21 +120,16 @@ class RadixHeap {
   uint64_t nonempty_ = 0;  // bit b: bucket b holds an entry
 };
 
-}  // namespace
-
-int64_t fmm_distance(const uint8_t* domain, const uint8_t* sources, int h, int w, double band,
-                     int order, double* out, int64_t stop_cell, double stop_margin) {
-  if (h <= 0 || w <= 0) throw std::invalid_argument("grid must be non-empty");
-  if (order != 1 && order != 2) throw std::invalid_argument("order must be 1 or 2");
-  if (int64_t(h + 4) * (w + 4) > INT32_MAX) throw std::invalid_argument("grid too large");
+// The march itself, on grids passed in: fmm_distance keeps them thread_local, and in a shared
+// library (-fPIC) GCC recomputes a thread_local's address (a __tls_get_addr call) at every
+// use, even through a reference, which made the loop ~45 % slower than in an executable.
+__attribute__((noipa)) int64_t march(Marcher& m, RadixHeap& heap, const uint8_t* domain,
+                                        const uint8_t* sources, int h, int w, double band,
+                                        int order, double* out, int64_t stop_cell,
+                                        double stop_margin) {
   const int64_t n = int64_t(h) * w;
   double limit = band > 0 ? band : kInf;
   const int64_t W = w + 4;
-  // The grids and the heap's buckets are kept from one call to the next in the same thread
-  // (a planner calls this every few steps on grids of similar size): no allocation and no
-  // page faults in the common case. Grids above kKeepCells are given back after the call.
-  thread_local Marcher m;
-  thread_local RadixHeap heap;
   const size_t cells = size_t(h + 4) * W;
   m.order = order;
   m.stride = W;
@@ -179,6 +174,21 @@ int64_t fmm_distance(const uint8_t* domain, const uint8_t* sources, int h, int w
     heap = RadixHeap{};
   }
   return count;
+}
+
+}  // namespace
+
+int64_t fmm_distance(const uint8_t* domain, const uint8_t* sources, int h, int w, double band,
+                     int order, double* out, int64_t stop_cell, double stop_margin) {
+  if (h <= 0 || w <= 0) throw std::invalid_argument("grid must be non-empty");
+  if (order != 1 && order != 2) throw std::invalid_argument("order must be 1 or 2");
+  if (int64_t(h + 4) * (w + 4) > INT32_MAX) throw std::invalid_argument("grid too large");
+  // The grids and the heap's buckets are kept from one call to the next in the same thread
+  // (a planner calls this every few steps on grids of similar size): no allocation and no
+  // page faults in the common case. Grids above kKeepCells are given back after the call.
+  thread_local Marcher marcher;
+  thread_local RadixHeap heap;
+  return march(marcher, heap, domain, sources, h, w, band, order, out, stop_cell, stop_margin);
 }
 
 void descent_path(const double* T, int h, int w, int64_t start, std::vector<int64_t>& path) {
