@@ -14,7 +14,7 @@ world:
   height: 120
   max_steps: 500
   predictor: noisy
-  episodes_per_house: 10
+  episodes_per_house: 50  # a new house (~0.6 s to build here, ~1.2 s on the GPU machine) every 50 episodes per world
 agent:
   decision_interval: 25
   points_per_frame: 512

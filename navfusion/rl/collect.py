@@ -29,6 +29,7 @@ when each worker starts building its env, has built it, and has done its first r
 from __future__ import annotations
 
 import contextlib
+import gc
 from functools import partial
 import os
 import sys
@@ -117,6 +118,10 @@ def make_worker_env(env_cfg: dict, worker: int, num_workers: int):
     torch.manual_seed(int(env_cfg.get("seed", 0)) * 1009 + worker)
     env = make_env(env_cfg, worker=worker, num_workers=num_workers)
     trace_startup(f"worker {worker}: env built")
+    # Everything made so far (torch, torchrl, the env) lives as long as the worker: out of the
+    # cyclic collector's reach, its collections no longer walk those objects (perf of the
+    # paper-size agent loop with torch and torchrl imported: gc_collect_main 5.1 % -> 2.6 %).
+    gc.freeze()
     return env
 
 
