@@ -21,6 +21,8 @@
 #            and DPB_B/MB_B decisions per batch / minibatch) with worker 0 profiled
 #            (navfusion.rl.profiling: prof_A/worker0.prof, prof_B/worker0.prof) and the update's parts
 #            in metrics_A.csv / metrics_B.csv.
+#   PHASE=10 collection scaling 1 -> 16 at paper sizes with the workers' policy on CUDA
+#            (collect_scaling_paper_cuda.txt), then PHASE=9's training B for TRAIN10_S seconds.
 #   PHASE=8  agent_scaling.py --peer (the collector's peer) on 1 and 16 processes, then
 #            PHASE=7's asynchronous training (metrics_async.csv, train_log.txt).
 #   PHASE=7  the pipe capacity, PHASE=6's traced scaling, asynchronous paper-preset training
@@ -86,7 +88,20 @@ traced_scaling() {  # collection scaling, asynchronous, each worker's start-up t
     --frames ${SCALING_FRAMES:-2400} --async 2>&1 | grep -vE "Warning|warn\(" > $OUT/startup_trace.txt
   grep -E "^k=" $OUT/startup_trace.txt | tee $OUT/collect_scaling_async.txt
 }
-if [ "${PHASE:-1}" = 9 ]; then
+if [ "${PHASE:-1}" = 10 ]; then
+  # Paper-size collection scaling (4,096 points, 240^2 map, 2 worlds per worker) on 1 and 16
+  # workers with the policy on CUDA, then one asynchronous paper-preset training of TRAIN10_S
+  # seconds (decisions_per_batch DPB_B, minibatch MB_B) with worker 0 profiled.
+  : ${DPB_B:=120} ${MB_B:=64}
+  lscpu | grep -E "^(Model name|L3)" | tee $OUT/lscpu.txt
+  [ "${CUDA_SCALING_S:-150}" != 0 ] && NAVFUSION_TRACE_STARTUP=1 timeout ${CUDA_SCALING_S:-150} python $REPO/benchmarks/bench_collect.py \
+    --scaling 1,16 --frames ${SCALING_FRAMES:-3000} --async --policy-device cuda --points 4096 --map-size 240 --worlds 2 2>&1 \
+    | grep -E "^k=|started in" | tee $OUT/collect_scaling_paper_cuda.txt
+  rm -rf /tmp/train
+  NAVFUSION_TRACE_STARTUP=1 NAVFUSION_PROFILE_WORKERS=$OUT/prof_B train ${TRAIN10_S:-240} collector.sync=false \
+    collector.decisions_per_batch=$DPB_B ppo.minibatch_size=$MB_B
+  mv $OUT/metrics.csv $OUT/metrics_B.csv 2>/dev/null
+elif [ "${PHASE:-1}" = 9 ]; then
   # The collector's peer on 1 and 16 processes, then two asynchronous paper-preset trainings of
   # TRAIN9_S seconds each (the workers' policy on CUDA through navfusion.rl.device_policy, worker
   # 0 profiled): decisions_per_batch DPB_A / minibatch MB_A, then DPB_B / MB_B.
