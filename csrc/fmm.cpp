@@ -143,11 +143,14 @@ __attribute__((noipa)) int64_t march(Marcher& m, RadixHeap& heap, const uint8_t*
   // computed from a frozen cell is never below it — which is all a radix heap needs; keys are
   // clamped to the last popped one against rounding. A cell may be pushed again with a
   // smaller value; the stale entry is dropped or skipped (RadixHeap::pop).
-  for (int64_t i = 0; i < n; ++i) {
-    if (!domain[i]) continue;
-    const int64_t p = padded(i, w);
-    m.open[p] = 1;
-    if (sources[i]) m.tentative[p] = 0.0, heap.push(0.0f, static_cast<int32_t>(p));
+  for (int r = 0; r < h; ++r) {
+    const uint8_t* dom = domain + int64_t(r) * w;
+    const uint8_t* src = sources + int64_t(r) * w;
+    const int64_t row = (r + 2) * W + 2;
+    uint8_t* open = &m.open[row];
+    for (int c = 0; c < w; ++c) open[c] = dom[c] != 0;
+    for (int c = 0; c < w; ++c)
+      if (dom[c] && src[c]) m.tentative[row + c] = 0.0, heap.push(0.0f, static_cast<int32_t>(row + c));
   }
   const int64_t stop = stop_cell >= 0 && stop_cell < n ? padded(stop_cell, w) : -1;
   int64_t count = 0;

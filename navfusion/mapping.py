@@ -204,6 +204,9 @@ class SemanticMap2D:
         integers."""
         xy = _as_points(xy, "xy")
         s, half = self.config.cell_size_m, self._n / 2.0
+        if xy.shape == (2,):  # the agent's position, every step: the same arithmetic on scalars
+            x, y = float(xy[0]), float(xy[1])
+            return np.array([y / s + half - 0.5, x / s + half - 0.5])
         return np.stack([xy[..., 1] / s + half - 0.5, xy[..., 0] / s + half - 0.5], axis=-1)
 
     def cell_to_world(self, rc) -> np.ndarray:

@@ -517,8 +517,7 @@ class FMMPlanner:
     def _subgoal(self, plan: _Plan, agent, path) -> np.ndarray:
         """The farthest path point within one step of the agent that it can see in a straight
         line through the field's domain (full-map (row, col))."""
-        h, w = plan.shape
-        cells = np.stack([path // w + plan.r0, path % w + plan.c0], axis=1).astype(np.float64)
+        cells = self.path_cells.astype(np.float64)  # the path's full-map cells (act sets them)
         far = np.hypot(cells[:, 0] - agent[0], cells[:, 1] - agent[1])
         beyond = np.flatnonzero(far >= self._step_cells)
         k = int(beyond[0]) if beyond.size else len(path) - 1
@@ -635,7 +634,8 @@ def _line_free(plan: _Plan, start, end) -> bool:
     """Whether the straight segment between two full-map points stays in the plan's domain."""
     length = math.hypot(end[0] - start[0], end[1] - start[1])
     n = max(2, int(math.ceil(length * 2)) + 1)
-    t = np.linspace(0.0, 1.0, n)
+    t = np.arange(n) * (1.0 / (n - 1))  # np.linspace(0, 1, n), bit for bit, without its overhead
+    t[-1] = 1.0
     rr = np.floor(start[0] + t * (end[0] - start[0]) + 0.5).astype(np.intp) - plan.r0
     cc = np.floor(start[1] + t * (end[1] - start[1]) + 0.5).astype(np.intp) - plan.c0
     h, w = plan.shape
