@@ -56,6 +56,26 @@ PYBIND11_MODULE(_render, m) {
       py::arg("instance"), py::arg("category"), py::arg("cell"), py::arg("cells"), py::arg("hi_id"),
       "(categories consistent, combo per pixel, then per combo: instance id, cell, category, last pixel)");
 
+  m.def(
+      "combo_view_sums",
+      [](const py::array_t<int64_t, py::array::c_style>& combo, const py::array_t<float, py::array::c_style>& depth,
+         const py::array_t<float, py::array::c_style>& cos_incidence, int64_t n_combo, float far) {
+        if (depth.ndim() != 2 || cos_incidence.ndim() != 2 || depth.shape(0) != cos_incidence.shape(0) ||
+            depth.shape(1) != cos_incidence.shape(1) || combo.size() != depth.size())
+          throw std::invalid_argument("combo, depth and cos_incidence must cover one (H, W) frame");
+        if (n_combo < 1) throw std::invalid_argument("n_combo must be >= 1");
+        const int h = static_cast<int>(depth.shape(0)), w = static_cast<int>(depth.shape(1));
+        py::array_t<double> n(n_combo), d(n_combo), c(n_combo);
+        double *pn = n.mutable_data(), *pd = d.mutable_data(), *pc = c.mutable_data();
+        {
+          py::gil_scoped_release release;
+          navfusion::combo_view_sums(combo.data(), depth.data(), cos_incidence.data(), h, w, n_combo, far, pn, pd, pc);
+        }
+        return py::make_tuple(n, d, c);
+      },
+      py::arg("combo"), py::arg("depth"), py::arg("cos_incidence"), py::arg("n_combo"), py::arg("far"),
+      "Per combo over every other row and column: (pixel count, sum of depth (> 0, else far), sum of cos) float64");
+
   py::class_<Renderer>(m, "Rasterizer")
       .def(py::init([](const Array<float>& vertices, const Array<int32_t>& faces,
                        const Array<double>& normals, const Array<double>& plane_offset,

@@ -1,5 +1,6 @@
 #include "segments.hpp"
 
+#include <algorithm>
 #include <stdexcept>
 
 namespace navfusion {
@@ -46,6 +47,21 @@ bool frame_combos(const int32_t* instance, const int16_t* category, const int64_
   for (int64_t p = 0; p < n; ++p)
     if (category[p] != out.category[out.combo[p]]) return false;
   return true;
+}
+
+void combo_view_sums(const int64_t* combo, const float* depth, const float* cos_incidence, int h, int w,
+                     int64_t n_combo, float far, double* n, double* d, double* c) {
+  std::fill(n, n + n_combo, 0.0), std::fill(d, d + n_combo, 0.0), std::fill(c, c + n_combo, 0.0);
+  for (int r = 0; r < h; r += 2) {
+    for (int col = 0; col < w; col += 2) {
+      const int64_t p = int64_t(r) * w + col, k = combo[p];
+      if (k < 0 || k >= n_combo) throw std::invalid_argument("combo index out of range");
+      const float z = depth[p];
+      n[k] += 1.0;
+      d[k] += static_cast<double>(z > 0 ? z : far);
+      c[k] += static_cast<double>(cos_incidence[p]);
+    }
+  }
 }
 
 }  // namespace navfusion

@@ -251,6 +251,29 @@ def test_combos_match_brute_force(path, monkeypatch):
             pred._combos(instance, huge, int(frame.instance.max()), grid)
 
 
+def test_view_sums_in_cpp_equal_numpys_bincounts(monkeypatch):
+    # The renderers' float32 frames take one C++ pass (csrc/segments.cpp, combo_view_sums);
+    # other dtypes take numpy's bincounts. Both give the same float64 sums, bit for bit.
+    from navfusion import _render
+
+    frame = random_synthetic_frame(np.random.default_rng(7), MP3D, INTR, n_objects=10)
+    depth = frame.depth.astype(np.float32)
+    depth[::7, ::4] = 0.0  # pixels with no depth count as far
+    cos = frame.cos_incidence.astype(np.float32)
+    pred = NoisyPredictor(MP3D)
+    combo, ids, _, _, pixel = pred._combos(frame.instance.astype(np.int32), frame.category.astype(np.int16),
+                                           int(frame.instance.max()), pred._grid(120, 160))
+    seg = np.cumsum(np.r_[True, ids[1:] != ids[:-1]]) - 1
+    calls, native = [], _render.combo_view_sums
+    monkeypatch.setattr(_render, "combo_view_sums", lambda *a: calls.append(1) or native(*a))
+    fast = pred._view_quality(combo, pixel, seg, int(seg[-1]) + 1, depth, cos)
+    assert calls == [1]
+    slow = pred._view_quality(combo.astype(np.int32), pixel, seg, int(seg[-1]) + 1, depth, cos)
+    assert calls == [1]  # the numpy path
+    for a, b in zip(fast, slow):
+        assert a.dtype == b.dtype and np.array_equal(a, b)
+
+
 def _frame(**over):
     f = random_synthetic_frame(np.random.default_rng(0), MP3D, INTR)
     d = dict(rgb=f.rgb, depth=f.depth, category=f.category, instance=f.instance, cos_incidence=f.cos_incidence)

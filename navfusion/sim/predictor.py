@@ -126,12 +126,12 @@ def _frame_arrays(frame):
 def _check_ranges(instance: np.ndarray, depth: np.ndarray, cos_incidence: np.ndarray) -> int:
     """Raise ValueError on impossible values; returns the largest instance id."""
     lo_id, hi_id = int(instance.min()), int(instance.max())
+    d_lo, d_hi = float(depth.min()), float(depth.max())
+    c_lo, c_hi = float(cos_incidence.min()), float(cos_incidence.max())
     if lo_id < -1:
         raise ValueError(f"frame.instance ids must be >= -1 (-1 = structure), got {lo_id}")
-    d_lo, d_hi = float(depth.min()), float(depth.max())
     if not (d_lo >= 0.0 and d_hi < math.inf):  # NaN fails too
         raise ValueError(f"frame.depth must be finite and >= 0 metres, got range [{d_lo}, {d_hi}]")
-    c_lo, c_hi = float(cos_incidence.min()), float(cos_incidence.max())
     if not (c_lo >= 0.0 and c_hi <= 1.0 + 1e-5):
         raise ValueError(f"frame.cos_incidence must lie in [0, 1], got range [{c_lo}, {c_hi}]")
     return hi_id
@@ -492,11 +492,17 @@ class NoisyPredictor:
         H, W = depth.shape
         n_combo = len(combo_pixel)
         far = np.float32(self.far_depth_m)
-        sub = combo.reshape(H, W)[::2, ::2].ravel()
-        depth_sub = depth[::2, ::2]
-        n_sub = np.bincount(sub, minlength=n_combo).astype(np.float64)
-        d_sum = np.bincount(sub, weights=np.where(depth_sub > 0, depth_sub, far).ravel(), minlength=n_combo)
-        c_sum = np.bincount(sub, weights=cos_incidence[::2, ::2].ravel(), minlength=n_combo)
+        if combo.dtype == np.int64 and depth.dtype == np.float32 and cos_incidence.dtype == np.float32 \
+                and depth.flags.c_contiguous and cos_incidence.flags.c_contiguous:
+            from navfusion import _render  # the three bincounts below in one C++ pass, bit for bit
+
+            n_sub, d_sum, c_sum = _render.combo_view_sums(combo, depth, cos_incidence, n_combo, float(far))
+        else:
+            sub = combo.reshape(H, W)[::2, ::2].ravel()
+            depth_sub = depth[::2, ::2]
+            n_sub = np.bincount(sub, minlength=n_combo).astype(np.float64)
+            d_sum = np.bincount(sub, weights=np.where(depth_sub > 0, depth_sub, far).ravel(), minlength=n_combo)
+            c_sum = np.bincount(sub, weights=cos_incidence[::2, ::2].ravel(), minlength=n_combo)
         lone = np.flatnonzero(n_sub == 0)
         if len(lone):
             d = depth.ravel()[combo_pixel[lone]]
