@@ -23,6 +23,8 @@
 #            in metrics_A.csv / metrics_B.csv.
 #   PHASE=10 collection scaling 1 -> 16 at paper sizes with the workers' policy on CUDA
 #            (collect_scaling_paper_cuda.txt), then PHASE=9's training B for TRAIN10_S seconds.
+#   PHASE=11 paper-size collection on 16 workers with 2 and 4 worlds each (collect_w2.txt,
+#            collect_w4.txt), then training B with the faster count for TRAIN11_S seconds.
 #   PHASE=8  agent_scaling.py --peer (the collector's peer) on 1 and 16 processes, then
 #            PHASE=7's asynchronous training (metrics_async.csv, train_log.txt).
 #   PHASE=7  the pipe capacity, PHASE=6's traced scaling, asynchronous paper-preset training
@@ -88,7 +90,26 @@ traced_scaling() {  # collection scaling, asynchronous, each worker's start-up t
     --frames ${SCALING_FRAMES:-2400} --async 2>&1 | grep -vE "Warning|warn\(" > $OUT/startup_trace.txt
   grep -E "^k=" $OUT/startup_trace.txt | tee $OUT/collect_scaling_async.txt
 }
-if [ "${PHASE:-1}" = 10 ]; then
+if [ "${PHASE:-1}" = 11 ]; then
+  # Paper-size collection on 16 workers with 2 and then 4 worlds each (policy on CUDA), then
+  # an asynchronous paper-preset training of TRAIN11_S seconds with the faster count (NW), with
+  # worker 0 profiled.
+  : ${DPB_B:=120} ${MB_B:=64}
+  lscpu | grep -E "^(Model name|L3)" | tee $OUT/lscpu.txt
+  best=0; NW=2
+  for nw in ${WORLDS11:-2 4}; do
+    timeout ${COLLECT11_S:-110} python $REPO/benchmarks/bench_collect.py --scaling 16 --frames ${SCALING_FRAMES:-3000} \
+      --async --policy-device cuda --points 4096 --map-size 240 --worlds $nw 2>&1 | grep -E "^k=" | tee $OUT/collect_w$nw.txt
+    rate=$(awk '/^k=/{print int($3)}' $OUT/collect_w$nw.txt); rate=${rate:-0}
+    [ "$rate" -gt "$best" ] && best=$rate && NW=$nw
+  done
+  echo "training with $NW worlds per worker" | tee -a $OUT/train_log.txt
+  rm -rf /tmp/train
+  TRAIN=("${TRAIN[@]/env.num_worlds=2/env.num_worlds=$NW}")
+  NAVFUSION_PROFILE_WORKERS=$OUT/prof_B train ${TRAIN11_S:-200} collector.sync=false \
+    collector.decisions_per_batch=$(( DPB_B * NW / 2 )) ppo.minibatch_size=$MB_B
+  mv $OUT/metrics.csv $OUT/metrics_B.csv 2>/dev/null
+elif [ "${PHASE:-1}" = 10 ]; then
   # Paper-size collection scaling (4,096 points, 240^2 map, 2 worlds per worker) on 1 and 16
   # workers with the policy on CUDA, then one asynchronous paper-preset training of TRAIN10_S
   # seconds (decisions_per_batch DPB_B, minibatch MB_B) with worker 0 profiled.
