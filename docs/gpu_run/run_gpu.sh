@@ -25,6 +25,8 @@
 #            (collect_scaling_paper_cuda.txt), then PHASE=9's training B for TRAIN10_S seconds.
 #   PHASE=11 paper-size collection on 16 workers with 2 and 4 worlds each (collect_w2.txt,
 #            collect_w4.txt), then training B with the faster count for TRAIN11_S seconds.
+#   PHASE=12 PHASE=11's 2-world collection with an older wheel (.device/old) and the current
+#            one, ABBA (collect_ab.txt).
 #   PHASE=8  agent_scaling.py --peer (the collector's peer) on 1 and 16 processes, then
 #            PHASE=7's asynchronous training (metrics_async.csv, train_log.txt).
 #   PHASE=7  the pipe capacity, PHASE=6's traced scaling, asynchronous paper-preset training
@@ -90,7 +92,19 @@ traced_scaling() {  # collection scaling, asynchronous, each worker's start-up t
     --frames ${SCALING_FRAMES:-2400} --async 2>&1 | grep -vE "Warning|warn\(" > $OUT/startup_trace.txt
   grep -E "^k=" $OUT/startup_trace.txt | tee $OUT/collect_scaling_async.txt
 }
-if [ "${PHASE:-1}" = 11 ]; then
+if [ "${PHASE:-1}" = 12 ]; then
+  # The same paper-size collection (16 workers x 2 worlds, policy on CUDA) with an older
+  # navfusion wheel (.device/old, installed over the current one in /tmp/pylib_old) and the
+  # current one, in ABBA order on one machine: old, new, new, old (collect_ab.txt).
+  [ -d /tmp/pylib_old/navfusion ] || python -m pip install -q --no-index --no-deps --target /tmp/pylib_old .device/old/*.whl 2>&1 | tail -2
+  lscpu | grep -E "^(Model name|L3)" | tee $OUT/lscpu.txt
+  for v in old new new old; do
+    pp=/tmp/pylib; [ $v = old ] && pp=/tmp/pylib_old:/tmp/pylib
+    echo -n "$v " | tee -a $OUT/collect_ab.txt
+    PYTHONPATH=$pp timeout ${COLLECT12_S:-100} python $REPO/benchmarks/bench_collect.py --scaling 16 --frames ${SCALING_FRAMES:-2000} \
+      --async --policy-device cuda --points 4096 --map-size 240 --worlds 2 2>&1 | grep -E "^k=" | tee -a $OUT/collect_ab.txt
+  done
+elif [ "${PHASE:-1}" = 11 ]; then
   # Paper-size collection on 16 workers with 2 and then 4 worlds each (policy on CUDA), then
   # an asynchronous paper-preset training of TRAIN11_S seconds with the faster count (NW), with
   # worker 0 profiled.
