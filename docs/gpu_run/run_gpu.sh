@@ -96,7 +96,7 @@ if [ "${PHASE:-1}" = 12 ]; then
   # The same paper-size collection (16 workers x 2 worlds, policy on CUDA) with an older
   # navfusion wheel (.device/old, installed over the current one in /tmp/pylib_old) and the
   # current one, in ABBA order on one machine: old, new, new, old (collect_ab.txt).
-  [ -d /tmp/pylib_old/navfusion ] || python -m pip install -q --no-index --no-deps --target /tmp/pylib_old .device/old/*.whl 2>&1 | tail -2
+  [ -d /tmp/pylib_old/navfusion ] || python -m pip install -q --no-index --no-deps --target /tmp/pylib_old $REPO/.device/old/*.whl 2>&1 | tail -2
   lscpu | grep -E "^(Model name|L3)" | tee $OUT/lscpu.txt
   for v in old new new old; do
     pp=/tmp/pylib; [ $v = old ] && pp=/tmp/pylib_old:/tmp/pylib
