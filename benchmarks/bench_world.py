@@ -7,6 +7,8 @@ Groups:
                 motion + predictor), per renderer; target >= 300 steps/s
   render        one frame of the renderer alone, per renderer, on the same poses (Embree ray
                 casting is the peer of the C++ rasteriser)
+  predictor     NoisyPredictor.predict on the rasteriser's frames along a walk (M = 21);
+                target well under 1 ms a frame
   noise         the depth noise models on one 160 x 120 frame
   generation    a house + its NavGrid + 50 episodes; target <= 2 s
 Each result's extra_info holds the rate in the unit that matters (steps/s, frames/s).
@@ -84,6 +86,22 @@ def test_render(benchmark, renderer):
     benchmark.pedantic(lambda: r.render(next(poses)), rounds=600, iterations=1, warmup_rounds=20)
     benchmark.extra_info["frames_per_s"] = 1.0 / benchmark.stats.stats.mean
     benchmark.extra_info["triangles"] = int(len(world.house.mesh.faces))
+    r.close()
+    world.close()
+
+
+@pytest.mark.benchmark(group="predictor")
+def test_noisy_predictor(benchmark):
+    from navfusion.sim.predictor import NoisyPredictor
+    from navfusion.sim.render import make_renderer
+
+    world = _world("raster")
+    category_set = get_category_set("mp3d21")
+    r = make_renderer("raster", world.house, Intrinsics.from_hfov(WIDTH, HEIGHT, 79.0), category_set)
+    frames = itertools.cycle([r.render(p) for p in _poses(world)])
+    predictor, rng = NoisyPredictor(category_set), np.random.default_rng(0)
+    benchmark.pedantic(lambda: predictor.predict(next(frames), rng), rounds=600, iterations=1, warmup_rounds=20)
+    benchmark.extra_info["frames_per_s"] = 1.0 / benchmark.stats.stats.mean
     r.close()
     world.close()
 

@@ -1,7 +1,5 @@
 """Semantic predictors: output contract, oracle exactness, determinism, and the error
 structure the noisy model promises (measured on synthetic frames)."""
-import math
-import time
 
 import numpy as np
 import pytest
@@ -345,20 +343,6 @@ def test_make_predictor():
         make_predictor("rednet", MP3D)
     with pytest.raises(ValueError, match="no parameters"):
         make_predictor("oracle", MP3D, temperature=2.0)
-
-
-def test_speed_is_in_the_expected_range():
-    frames = [random_synthetic_frame(np.random.default_rng(i), MP3D, INTR, n_objects=10) for i in range(20)]
-    pred, rng = NoisyPredictor(MP3D), np.random.default_rng(0)
-    best = math.inf
-    for _ in range(3):
-        t0 = time.perf_counter()
-        for f in frames:
-            pred.predict(f, rng)
-        best = min(best, (time.perf_counter() - t0) / len(frames))
-    # The target is well under 1 ms on one core; this loose bound only catches regressions
-    # such as a per-pixel Python loop, not noise from shared machines.
-    assert best < 5e-3
 
 
 # ----------------------------------------------------------------------------- calibration tools
