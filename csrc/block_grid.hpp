@@ -442,6 +442,96 @@ class BlockGrid {
 #endif
 
 #if defined(__x86_64__) && defined(__GNUC__)
+  // candidates8_rows_avx2() for AVX-512 machines: 4 rows at a time, one row per double lane of
+  // a 256-bit register (the AVX2 variant puts the 3 axes of one row in the lanes, about 190
+  // instructions a row): per axis the floor, gaps, steps and directory offsets of 4 rows at
+  // once, then per candidate block the 4 rows' directory entries by one gather and their slot
+  // addresses (requested), and the 8 x 4 slot table transposed into the rows' slot lists. The
+  // same double operations per lane as candidates8() (so the same blocks and gaps), and the
+  // same slots. AVX-512VL for the masks and the two-source permute only: 512-bit registers
+  // (8 rows a lane each) were no faster. Groups of fewer than 4 rows, or with a brick outside
+  // the directory's box, are left to the AVX2 variant.
+  __attribute__((target("avx512f,avx512vl,avx512bw,avx512dq,avx2"))) void candidates8_rows_avx512(
+      const float* points, int m, double r, const int32_t* (*slots)[8]) const {
+    const double r2 = (r + kEps) * (r + kEps);
+    const __m256d B = _mm256_set1_pd(block_size_), inv = _mm256_set1_pd(inv_block_);
+    const __m256d eps = _mm256_set1_pd(kEps), zero = _mm256_setzero_pd(), R2 = _mm256_set1_pd(r2);
+    const __m128i off = _mm_set1_epi32(1 << 20), mask = _mm_set1_epi32((1 << 21) - 1);
+    const __m128i lmask = _mm_set1_epi32(kBrickSide - 1), one = _mm_set1_epi32(1);
+    const long long* dir = reinterpret_cast<const long long*>(dir_.data());
+    const __m256i empty = _mm256_set1_epi64x(static_cast<long long>(reinterpret_cast<uintptr_t>(empty_brick_)));
+    // Lanes of the 12 floats of 4 rows (the first 8, then the last 4 as the second source).
+    const __m256i ix = _mm256_setr_epi32(0, 3, 6, 9, 0, 0, 0, 0);
+    const __m256i iy = _mm256_add_epi32(ix, _mm256_set1_epi32(1)), iz = _mm256_add_epi32(ix, _mm256_set1_epi32(2));
+    const int32_t stride[3] = {dir_n_[1] * dir_n_[2], dir_n_[2], 1};
+    int b = 0;
+    for (; b + 4 <= m && dir_n_[0] > 0; b += 4) {
+      const float* p = points + 3 * b;
+      const __m256 A = _mm256_loadu_ps(p);
+      const __m256 C = _mm256_castps128_ps256(_mm_loadu_ps(p + 8));
+      const __m256i lanes[3] = {ix, iy, iz};
+      __m256d g2[3];
+      __m128i t[2][3], lc[2][3];
+      __mmask8 in = 0xf;
+      for (int a = 0; a < 3; ++a) {
+        const __m256d P = _mm256_cvtps_pd(_mm256_castps256_ps128(_mm256_permutex2var_ps(A, lanes[a], C)));
+        const __m256d K = _mm256_floor_pd(_mm256_mul_pd(P, inv));
+        const __m256d lo = _mm256_sub_pd(P, _mm256_mul_pd(K, B)), hi = _mm256_sub_pd(B, lo);
+        const __mmask8 down = _mm256_cmp_pd_mask(lo, hi, _CMP_LT_OQ);
+        const __m256d g = _mm256_max_pd(_mm256_sub_pd(_mm256_min_pd(hi, lo), eps), zero);
+        g2[a] = _mm256_mul_pd(g, g);
+        const __m128i k0 = _mm256_cvtpd_epi32(K);
+        // the neighbour on the side of the nearer face: k0 - 1 (lower) or k0 + 1
+        const __m128i k1 = _mm_mask_sub_epi32(_mm_add_epi32(k0, one), down, k0, one);
+        const __m128i dlo = _mm_set1_epi32(dir_lo_[a]), dn = _mm_set1_epi32(dir_n_[a]);
+        const __m128i D0 = _mm_sub_epi32(_mm_and_si128(_mm_add_epi32(_mm_srai_epi32(k0, kBrickBits), off), mask), dlo);
+        const __m128i D1 = _mm_sub_epi32(_mm_and_si128(_mm_add_epi32(_mm_srai_epi32(k1, kBrickBits), off), mask), dlo);
+        in &= _mm_cmpgt_epi32_mask(D0, _mm_set1_epi32(-1)) & _mm_cmpgt_epi32_mask(dn, D0) &
+              _mm_cmpgt_epi32_mask(D1, _mm_set1_epi32(-1)) & _mm_cmpgt_epi32_mask(dn, D1);
+        const __m128i st = _mm_set1_epi32(stride[a]);
+        t[0][a] = _mm_mullo_epi32(D0, st);
+        t[1][a] = _mm_mullo_epi32(D1, st);
+        const int sh = (2 - a) * kBrickBits;
+        lc[0][a] = _mm_slli_epi32(_mm_and_si128(k0, lmask), sh);
+        lc[1][a] = _mm_slli_epi32(_mm_and_si128(k1, lmask), sh);
+      }
+      if (__builtin_expect(in != 0xf, 0)) {
+        candidates8_rows_avx2(p, 4, r, slots + b);
+        continue;
+      }
+      // g2m[c] in candidates8()'s order of additions: 0, gz, gy, gy + gz, gx, gx + gz, gx + gy, gx + gy + gz.
+      const __m256d gxy = _mm256_add_pd(g2[0], g2[1]);
+      const __m256d g2m[8] = {zero, g2[2], g2[1], _mm256_add_pd(g2[1], g2[2]), g2[0], _mm256_add_pd(g2[0], g2[2]), gxy,
+                              _mm256_add_pd(gxy, g2[2])};
+      __m256i v[8];
+#pragma GCC unroll 8
+      for (int c = 0; c < 8; ++c) {
+        const int bx = (c >> 2) & 1, by = (c >> 1) & 1, bz = c & 1;
+        const __m128i di = _mm_add_epi32(_mm_add_epi32(t[bx][0], t[by][1]), t[bz][2]);
+        const __m128i local = _mm_or_si128(_mm_or_si128(lc[bx][0], lc[by][1]), lc[bz][2]);
+        const __mmask8 near = _mm256_cmp_pd_mask(g2m[c], R2, _CMP_LE_OQ);
+        const __m256i row = _mm256_mask_blend_epi64(near, empty, _mm256_i32gather_epi64(dir, di, 8));
+        v[c] = _mm256_add_epi64(row, _mm256_slli_epi64(_mm256_cvtepu32_epi64(local), 2));  // int32 slots
+        alignas(32) const int32_t* q[4];
+        _mm256_store_si256(reinterpret_cast<__m256i*>(q), v[c]);
+        for (int j = 0; j < 4; ++j) __builtin_prefetch(q[j]);
+      }
+      // Transpose: v[c] lane j = slot c of row b + j.
+      for (int h = 0; h < 2; ++h) {  // c = 4h .. 4h + 3
+        const __m256i l0 = _mm256_unpacklo_epi64(v[4 * h], v[4 * h + 1]), h0 = _mm256_unpackhi_epi64(v[4 * h], v[4 * h + 1]);
+        const __m256i l1 = _mm256_unpacklo_epi64(v[4 * h + 2], v[4 * h + 3]), h1 = _mm256_unpackhi_epi64(v[4 * h + 2], v[4 * h + 3]);
+        // l0: (r0: c0 c1) (r2: c0 c1); h0: r1, r3; l1, h1: c2 c3
+        _mm256_storeu_si256(reinterpret_cast<__m256i*>(slots[b] + 4 * h), _mm256_permute2x128_si256(l0, l1, 0x20));
+        _mm256_storeu_si256(reinterpret_cast<__m256i*>(slots[b + 1] + 4 * h), _mm256_permute2x128_si256(h0, h1, 0x20));
+        _mm256_storeu_si256(reinterpret_cast<__m256i*>(slots[b + 2] + 4 * h), _mm256_permute2x128_si256(l0, l1, 0x31));
+        _mm256_storeu_si256(reinterpret_cast<__m256i*>(slots[b + 3] + 4 * h), _mm256_permute2x128_si256(h0, h1, 0x31));
+      }
+    }
+    if (b < m) candidates8_rows_avx2(points + 3 * b, m - b, r, slots + b);
+  }
+#endif
+
+#if defined(__x86_64__) && defined(__GNUC__)
   // The per-axis set-up of for_each_chunk_in_radius for AVX2 machines, when the ball spans at
   // most 4 blocks per axis: lo, hi = block_of(p -/+ re) and g2[a][t] = axis_gap(p[a], lo[a] +
   // t)^2 for t <= hi - lo, the three axes in the lanes of one register (the same double

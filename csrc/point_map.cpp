@@ -911,7 +911,9 @@ void PointMap::nearest_stored(const float* points, int64_t n, int32_t* best_out,
   for (int64_t base = 0; base < n; base += kBatch) {
     const int m = int(std::min<int64_t>(kBatch, n - base));
 #ifdef NF_HAVE_AVX2_KL
-    if (use_avx2()) {
+    if (nf_avx512_enabled()) {
+      grid_.candidates8_rows_avx512(points + base * 3, m, r, slots);
+    } else if (use_avx2()) {
       grid_.candidates8_rows_avx2(points + base * 3, m, r, slots);
     } else
 #endif
