@@ -974,6 +974,37 @@ void PointMap::nearest_stored(const float* points, int64_t n, int32_t* best_out,
   }
 }
 
+#ifdef NF_HAVE_AVX2_KL
+// The call buckets of resolve_within_call's rows (cell(v) = floor(v / cell side) per axis,
+// each times its odd constant, xored, folded and masked) for AVX-512 machines, 4 rows at a
+// time, one row per lane: the same double products and floors (as 64-bit integers), the same
+// 64-bit products and hash (mask: the number of buckets - 1). Rows [0, result) are done (a
+// multiple of 4); the caller does the rest.
+__attribute__((target("avx512f,avx512vl,avx512dq,avx2"))) static int64_t call_buckets_avx512(const float* points, int64_t n,
+                                                                                          double inv, int64_t mask, int32_t* out) {
+  constexpr uint64_t KX = 0x9e3779b97f4a7c15ULL, KY = 0xc2b2ae3d27d4eb4fULL, KZ = 0x165667b19e3779f9ULL;
+  const __m256d I = _mm256_set1_pd(inv);
+  const __m256i K[3] = {_mm256_set1_epi64x(int64_t(KX)), _mm256_set1_epi64x(int64_t(KY)), _mm256_set1_epi64x(int64_t(KZ))};
+  const __m256i lanes[3] = {_mm256_setr_epi32(0, 3, 6, 9, 0, 0, 0, 0), _mm256_setr_epi32(1, 4, 7, 10, 0, 0, 0, 0),
+                            _mm256_setr_epi32(2, 5, 8, 11, 0, 0, 0, 0)};
+  const __m256i bmask = _mm256_set1_epi64x(mask);
+  int64_t r = 0;
+  for (; r + 4 <= n; r += 4) {
+    const float* p = points + 3 * r;
+    const __m256 A = _mm256_loadu_ps(p);
+    const __m256 C = _mm256_castps128_ps256(_mm_loadu_ps(p + 8));
+    __m256i k = _mm256_setzero_si256();
+    for (int a = 0; a < 3; ++a) {
+      const __m256d q = _mm256_mul_pd(_mm256_cvtps_pd(_mm256_castps256_ps128(_mm256_permutex2var_ps(A, lanes[a], C))), I);
+      k = _mm256_xor_si256(k, _mm256_mullo_epi64(_mm256_cvtpd_epi64(_mm256_floor_pd(q)), K[a]));
+    }
+    k = _mm256_and_si256(_mm256_xor_si256(k, _mm256_srli_epi64(k, 29)), bmask);
+    _mm_storeu_si128(reinterpret_cast<__m128i*>(out + r), _mm256_cvtepi64_epi32(k));
+  }
+  return r;
+}
+#endif
+
 int64_t PointMap::resolve_within_call(const float* points, int64_t n, int32_t* target, float* target_d2) {
   // Rows in order: row r also sees the points appended by rows before it in this call (their
   // ids follow every stored id). target[r] becomes the fuse target, or -1 for an append.
@@ -1008,7 +1039,18 @@ int64_t PointMap::resolve_within_call(const float* points, int64_t n, int32_t* t
   call_bucket_.resize(size_t(n));
   call_open_.resize(size_t(n));
   int64_t n_open = 0;
-  for (int64_t r = 0; r < n; ++r) {
+  int64_t done = 0;  // rows whose bucket is computed
+#ifdef NF_HAVE_AVX2_KL
+  if (nf_avx512_enabled()) done = call_buckets_avx512(points, n, inv, kCallBuckets - 1, call_bucket_.data());
+#endif
+  for (int64_t r = 0; r < done; ++r) {
+    const int bkt = call_bucket_[size_t(r)];
+    call_next_[size_t(r)] = call_head_[bkt];
+    call_head_[bkt] = int32_t(r);
+    call_open_[size_t(n_open)] = int32_t(r);
+    n_open += target[r] < 0;
+  }
+  for (int64_t r = done; r < n; ++r) {
     const float* p = points + r * 3;
     const int bkt = bucket(uint64_t(cell(p[0])) * KX, uint64_t(cell(p[1])) * KY, uint64_t(cell(p[2])) * KZ);
     call_bucket_[size_t(r)] = bkt;
