@@ -43,12 +43,14 @@ inline bool nf_avx2_enabled() {
 }
 
 // Whether the AVX-512 variants of some kernels run (chosen once, at run time): the AVX2 ones
-// run (nf_avx2_enabled()), the CPU has AVX-512 F, VL and BW, and the environment variable
-// NAVFUSION_NO_AVX512 is not set (the tests compare them with the AVX2 ones through it).
+// run (nf_avx2_enabled()), the CPU has AVX-512 F, VL, BW and DQ (every CPU with the first three
+// has DQ; the in-call buckets use its 64-bit multiplies and conversions), and the environment
+// variable NAVFUSION_NO_AVX512 is not set (the tests compare them with the AVX2 ones through it).
 inline bool nf_avx512_enabled() {
 #if defined(__x86_64__) && defined(__GNUC__) && !defined(NF_FORCE_BASELINE)
   static const bool on = nf_avx2_enabled() && __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512vl") &&
-                         __builtin_cpu_supports("avx512bw") && std::getenv("NAVFUSION_NO_AVX512") == nullptr;
+                         __builtin_cpu_supports("avx512bw") && __builtin_cpu_supports("avx512dq") &&
+                         std::getenv("NAVFUSION_NO_AVX512") == nullptr;
   return on;
 #else
   return false;
