@@ -18,6 +18,9 @@ Groups:
               fills the cells the outline crosses; the map no longer uses it)
   fmm         one Fast Marching solve on a 240^2 grid (5 % blocked), navfusion's C++ solver
               (`navfusion.fmm`, the planner's default) and its peer scikit-fmm
+  fmm-planner the solves a training-like loop asks for (the agent with random goals every 25
+              steps, train houses, 1,500 steps; recorded once, then replayed through the C++
+              solver with the planner's stop at the agent): ns per frozen cell
 Each result's extra_info holds the per-step figure that matters, the replans per step and
 what triggered them.
 """
@@ -149,6 +152,44 @@ def test_fmm_240(benchmark, backend):
     source[120, 120] = free[120, 120] = True
     benchmark(fmm.distance, free, source, backend=backend)
     benchmark.extra_info["ms"] = benchmark.stats.stats.mean * 1e3
+
+
+@pytest.fixture(scope="module")
+def planner_solves():
+    """(domain, sources, band, stop cell, stop margin) of every native solve of a 1,500-step
+    training-like loop (`bench_collect.peer_steps_per_s` at paper sizes)."""
+    import navfusion.fmm as fmm_module
+    from bench_collect import env_config, peer_steps_per_s
+
+    solves, original = [], fmm_module.distance
+
+    def record(domain, sources, band=None, backend="native", order=2, stop_at=None, stop_margin=0.0):
+        if backend == "native":
+            stop = -1 if stop_at is None else int(stop_at[0]) * domain.shape[1] + int(stop_at[1])
+            solves.append((domain.view(np.uint8).copy(), sources.view(np.uint8).copy(),
+                           0.0 if band is None else float(band), stop, float(stop_margin)))
+        return original(domain, sources, band, backend, order, stop_at, stop_margin)
+
+    fmm_module.distance = record
+    try:
+        peer_steps_per_s(env_config(4096, 240, split="train"), 1500)
+    finally:
+        fmm_module.distance = original
+    return solves
+
+
+@pytest.mark.benchmark(group="fmm-planner")
+def test_fmm_planner_solves(benchmark, planner_solves):
+    from navfusion import _fmm
+
+    def replay():
+        return sum(_fmm.distance(d, s, band, 2, stop, margin)[1] for d, s, band, stop, margin in planner_solves)
+
+    frozen = replay()
+    benchmark.pedantic(replay, rounds=5, iterations=1, warmup_rounds=1)
+    benchmark.extra_info["solves"] = len(planner_solves)
+    benchmark.extra_info["ms_per_solve"] = benchmark.stats.stats.mean * 1e3 / len(planner_solves)
+    benchmark.extra_info["ns_per_frozen_cell"] = benchmark.stats.stats.mean * 1e9 / frozen
 
 
 @pytest.mark.parametrize("impl", ["cpp", "numpy", "opencv"])
