@@ -5,6 +5,7 @@
     ... --split train --process                  # the same on train houses, and a 1-worker process collector
     OPENBLAS_NUM_THREADS=1 python benchmarks/bench_collect.py --scaling 1,2,4,8,16   # many cores
     ... --scaling 15 --points 4096 --map-size 240 --worlds 2 --policy-device cuda   # paper sizes, GPU policy
+    ... --points 4096 --map-size 240 --split train --process --policy-device cuda   # one core, paper sizes, GPU policy
 
 collect   low-level steps/s of `Collector(backend="direct")` over `NavMacroEnv` (one world,
           one thread, the untrained networks choosing both actions every 25 steps) next to
@@ -103,17 +104,20 @@ def collector_steps_per_s(env_cfg: dict, frames: int, backend: str = "direct", n
 
 
 def compare(frames: int = 1500, points: int = 1024, map_size: int = 60, split: str = "val",
-            process: bool = False, map_dtype: str = "uint8") -> dict:
+            process: bool = False, map_dtype: str = "uint8", policy_device: str = "cpu") -> dict:
     """The direct collector against the peer on one core; with `process`, also a process
-    collector with one worker (the same env in a worker process, the policy there too)."""
+    collector with one worker (the same env in a worker process, the policy there too). Both
+    run the policy on `policy_device` (cuda: the GPU machine's setting)."""
     torch.set_num_threads(1)  # per core: the policy's forward passes on the same core
     cfg = env_config(points, map_size, split=split, map_dtype=map_dtype)
     peer = peer_steps_per_s(cfg, frames)
-    coll = collector_steps_per_s(cfg, frames)
+    coll = collector_steps_per_s(cfg, frames, policy_device=policy_device)
     out = {"collector_steps_per_s": coll["steps_per_s"], "peer_steps_per_s": peer["steps_per_s"],
            "slowdown": peer["steps_per_s"] / coll["steps_per_s"], "frames": coll["frames"]}
     if process:
-        out["process_steps_per_s"] = collector_steps_per_s(cfg, frames, backend="process")["steps_per_s"]
+        out["process_steps_per_s"] = collector_steps_per_s(cfg, frames, backend="process",
+                                                           policy_device=policy_device)["steps_per_s"]
+        out["process_slowdown"] = peer["steps_per_s"] / out["process_steps_per_s"]
     return out
 
 
@@ -148,7 +152,7 @@ def main() -> None:
     p.add_argument("--map-size", type=int, default=60, help="side of the policy's map")
     p.add_argument("--map-dtype", default="uint8", choices=("uint8", "float32"), help="the policy map's dtype")
     p.add_argument("--scaling", type=str, default=None, help="comma-separated worker counts, e.g. 1,2,4,8,16")
-    p.add_argument("--policy-device", default="cpu", help="where the workers run the policy (scaling only)")
+    p.add_argument("--policy-device", default="cpu", help="where the collectors run the policy")
     p.add_argument("--worlds", type=int, default=1, help="worlds per worker (scaling only)")
     p.add_argument("--split", default="val", help="houses of the one-core comparison (scaling: train)")
     p.add_argument("--process", action="store_true", help="one-core comparison: also a 1-worker process collector")
@@ -159,9 +163,10 @@ def main() -> None:
         scaling([int(k) for k in args.scaling.split(",")], max(args.frames // 2, 200), args.points, args.map_size,
                 args.policy_device, args.worlds, args.sync, args.map_dtype)
         return
-    r = compare(args.frames, args.points, args.map_size, args.split, args.process, args.map_dtype)
+    r = compare(args.frames, args.points, args.map_size, args.split, args.process, args.map_dtype, args.policy_device)
     if args.process:
-        print(f"collector (process, 1 worker): {r['process_steps_per_s']:.1f} low-level steps/s")
+        print(f"collector (process, 1 worker): {r['process_steps_per_s']:.1f} low-level steps/s, "
+              f"slowdown {r['process_slowdown']:.2f}x")
     print(f"collector (direct, 1 thread): {r['collector_steps_per_s']:.1f} low-level steps/s\n"
           f"peer (agent + world loop):    {r['peer_steps_per_s']:.1f} low-level steps/s\n"
           f"slowdown {r['slowdown']:.2f}x (target <= 1.3x) over {r['frames']} frames")

@@ -27,6 +27,8 @@
 #            collect_w4.txt), then training B with the faster count for TRAIN11_S seconds.
 #   PHASE=12 PHASE=11's 2-world collection with an older wheel (.device/old) and the current
 #            one, ABBA (collect_ab.txt).
+#   PHASE=13 one core at paper sizes with the policy on CUDA: direct and 1-worker process
+#            collectors against the plain loop (collect_vs_peer_paper_cuda.txt).
 #   PHASE=8  agent_scaling.py --peer (the collector's peer) on 1 and 16 processes, then
 #            PHASE=7's asynchronous training (metrics_async.csv, train_log.txt).
 #   PHASE=7  the pipe capacity, PHASE=6's traced scaling, asynchronous paper-preset training
@@ -92,7 +94,14 @@ traced_scaling() {  # collection scaling, asynchronous, each worker's start-up t
     --frames ${SCALING_FRAMES:-2400} --async 2>&1 | grep -vE "Warning|warn\(" > $OUT/startup_trace.txt
   grep -E "^k=" $OUT/startup_trace.txt | tee $OUT/collect_scaling_async.txt
 }
-if [ "${PHASE:-1}" = 12 ]; then
+if [ "${PHASE:-1}" = 13 ]; then
+  # One core at paper sizes with the policy on CUDA: the direct collector and a 1-worker
+  # process collector against the plain agent loop (collect_vs_peer_paper_cuda.txt).
+  lscpu | grep -E "^(Model name|L3)" | tee $OUT/lscpu.txt
+  timeout ${COMPARE13_S:-150} python $REPO/benchmarks/bench_collect.py --points 4096 --map-size 240 --split train \
+    --process --policy-device cuda --frames ${COMPARE_FRAMES:-1500} 2>&1 | grep -vE "Warning|warn\(" | tail -4 \
+    | tee $OUT/collect_vs_peer_paper_cuda.txt
+elif [ "${PHASE:-1}" = 12 ]; then
   # The same paper-size collection (16 workers x 2 worlds, policy on CUDA) with an older
   # navfusion wheel (.device/old, installed over the current one in /tmp/pylib_old) and the
   # current one, in ABBA order on one machine: old, new, new, old (collect_ab.txt).
