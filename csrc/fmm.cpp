@@ -122,7 +122,7 @@ class RadixHeap {
 
 // The march itself, on grids passed in: fmm_distance keeps them thread_local, and in a shared
 // library (-fPIC) GCC recomputes a thread_local's address (a __tls_get_addr call) at every
-// use, even through a reference, which made the loop ~45 % slower than in an executable.
+// use, even through a reference, which made the loop ~50 % slower than in an executable.
 __attribute__((noipa)) int64_t march(Marcher& m, RadixHeap& heap, const uint8_t* domain,
                                         const uint8_t* sources, int h, int w, double band,
                                         int order, double* out, int64_t stop_cell,

@@ -126,12 +126,12 @@ def _frame_arrays(frame):
 def _check_ranges(instance: np.ndarray, depth: np.ndarray, cos_incidence: np.ndarray) -> int:
     """Raise ValueError on impossible values; returns the largest instance id."""
     lo_id, hi_id = int(instance.min()), int(instance.max())
-    d_lo, d_hi = float(depth.min()), float(depth.max())
-    c_lo, c_hi = float(cos_incidence.min()), float(cos_incidence.max())
     if lo_id < -1:
         raise ValueError(f"frame.instance ids must be >= -1 (-1 = structure), got {lo_id}")
+    d_lo, d_hi = float(depth.min()), float(depth.max())
     if not (d_lo >= 0.0 and d_hi < math.inf):  # NaN fails too
         raise ValueError(f"frame.depth must be finite and >= 0 metres, got range [{d_lo}, {d_hi}]")
+    c_lo, c_hi = float(cos_incidence.min()), float(cos_incidence.max())
     if not (c_lo >= 0.0 and c_hi <= 1.0 + 1e-5):
         raise ValueError(f"frame.cos_incidence must lie in [0, 1], got range [{c_lo}, {c_hi}]")
     return hi_id
