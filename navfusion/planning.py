@@ -276,7 +276,7 @@ class FMMPlanner:
             action = STOP if (reached and stop_at_goal) else TURN_LEFT
             return self._emit(action, agent, heading, reached, plan.fallback, distance_m,
                               replanned, collided, None)
-        sub = self._subgoal(plan, agent, path)
+        sub = self._subgoal(plan, agent, self.path_cells)
         bearing = math.atan2(sub[0] - agent[0], sub[1] - agent[1])
         error = (bearing - heading + math.pi) % (2 * math.pi) - math.pi
         if abs(error) <= 0.5 * self.turn_angle + 1e-9 or (
@@ -514,17 +514,18 @@ class FMMPlanner:
         a = (int(math.floor(agent[0] + 0.5)) - plan.r0, int(math.floor(agent[1] + 0.5)) - plan.c0)
         return plan.dist[r, c] <= plan.dist[a] - 0.8 * self._step_cells
 
-    def _subgoal(self, plan: _Plan, agent, path) -> np.ndarray:
+    def _subgoal(self, plan: _Plan, agent, path_cells: np.ndarray) -> np.ndarray:
         """The farthest path point within one step of the agent that it can see in a straight
-        line through the field's domain (full-map (row, col))."""
-        cells = self.path_cells.astype(np.float64)  # the path's full-map cells (act sets them)
+        line through the field's domain (full-map (row, col)); path_cells: (L, 2) the path's
+        full-map cells, the agent's first."""
+        cells = path_cells.astype(np.float64)
         far = np.hypot(cells[:, 0] - agent[0], cells[:, 1] - agent[1])
         beyond = np.flatnonzero(far >= self._step_cells)
-        k = int(beyond[0]) if beyond.size else len(path) - 1
+        k = int(beyond[0]) if beyond.size else len(cells) - 1
         for j in range(k, 0, -1):
             if _line_free(plan, agent, cells[j]):
                 return cells[j]
-        return cells[min(1, len(path) - 1)]
+        return cells[min(1, len(cells) - 1)]
 
 
 # --------------------------------------------------------------- grid helpers
