@@ -25,6 +25,10 @@ struct MapFrame {
   int h = 0, w = 0;
   const float* semantic = nullptr;
   int64_t sem_stride_row = 0, sem_stride_col = 0, sem_stride_ch = 0;
+  // Indexed semantics: `semantic` is a table of sem_rows contiguous rows of M + 1 floats and
+  // pixel (r, c) reads row sem_index[r * index_stride_row + c * index_stride_col].
+  const int64_t* sem_index = nullptr;
+  int64_t index_stride_row = 0, index_stride_col = 0, sem_rows = 0;
   const float* u = nullptr;  // w: (column - cx) / fx of the used columns
   const float* v = nullptr;  // h: (row - cy) / fy of the used rows
   const double* T = nullptr;           // 4 x 4 camera (OpenCV axes) to episode frame
@@ -54,7 +58,8 @@ struct MapUpdateResult {
 // Projects the frame: explored cells (the view fan, the points beyond it, the agent's disc),
 // obstacle cells (inflated into `traversable`) and per-cell category maxima. Throws
 // std::invalid_argument, before changing anything, when a used pixel that counts (inside the
-// map, background <= 0.5) has a semantic value outside [0, 1 + 1e-4] or NaN.
+// map, background <= 0.5) has a semantic value outside [0, 1 + 1e-4] or NaN, or a used
+// pixel's index lies outside the table.
 MapUpdateResult update_map(const MapFrame& frame, const MapParams& params, MapArrays& map);
 
 }  // namespace navfusion

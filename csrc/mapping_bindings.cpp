@@ -35,6 +35,7 @@ PYBIND11_MODULE(_mapping, m) {
   m.def(
       "update_map",
       [](const py::array_t<float, py::array::c_style>& depth, const py::object& semantic,
+         const py::object& semantic_index,
          const py::array_t<float, py::array::c_style>& u, const py::array_t<float, py::array::c_style>& v,
          const py::array_t<double, py::array::c_style>& T, const py::array_t<double, py::array::c_style>& directions,
          double agent_x, double agent_y, py::array_t<float, py::array::c_style> full,
@@ -59,7 +60,26 @@ PYBIND11_MODULE(_mapping, m) {
         f.h = h;
         f.w = w;
         py::array_t<float> sem;  // a view of the caller's array (kept alive here)
-        if (!semantic.is_none()) {
+        py::array_t<int64_t> sem_index;
+        if (!semantic_index.is_none()) {
+          // Indexed: semantic is the (P, M + 1) table, semantic_index the (h, w) rows (any strides).
+          if (semantic.is_none() || !py::isinstance<py::array_t<float>>(semantic) ||
+              !py::isinstance<py::array_t<int64_t>>(semantic_index))
+            throw std::invalid_argument("update_map: indexed semantics need a float32 table and an int64 index");
+          sem = py::reinterpret_borrow<py::array_t<float>>(semantic);
+          sem_index = py::reinterpret_borrow<py::array_t<int64_t>>(semantic_index);
+          if (sem.ndim() != 2 || sem.shape(1) != full.shape(0) - 1 || sem.strides(1) != sizeof(float) ||
+              sem.strides(0) != int64_t(sizeof(float)) * sem.shape(1))
+            throw std::invalid_argument("update_map: the semantic table must be a C-contiguous (P, M + 1) float32 array");
+          if (sem_index.ndim() != 2 || sem_index.shape(0) != h || sem_index.shape(1) != w)
+            throw std::invalid_argument("update_map: the semantic index must be an (h, w) int64 array");
+          f.semantic = sem.data();
+          f.sem_stride_ch = 1;
+          f.sem_rows = sem.shape(0);
+          f.sem_index = sem_index.data();
+          f.index_stride_row = sem_index.strides(0) / int64_t(sizeof(int64_t));
+          f.index_stride_col = sem_index.strides(1) / int64_t(sizeof(int64_t));
+        } else if (!semantic.is_none()) {
           if (!py::isinstance<py::array_t<float>>(semantic))
             throw std::invalid_argument("update_map: semantic must be a float32 array");
           sem = py::reinterpret_borrow<py::array_t<float>>(semantic);  // any strides

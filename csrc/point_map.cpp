@@ -1149,7 +1149,7 @@ IntegrateStats PointMap::integrate(const float* points, const float* probs, int6
 
 IntegrateStats PointMap::integrate_depth(const float* depth, const float* probs, int64_t H, int64_t W,
                                          const double* K, const double* T, int64_t num_samples,
-                                         uint64_t seed) {
+                                         uint64_t seed, const int64_t* index, int64_t table_rows) {
   if (H < 1 || W < 1) throw InputError("depth must have at least one pixel");
   if (num_samples < 0) throw InputError("num_samples must be >= 0");
   if (!(K[0] > 0.0) || !(K[1] > 0.0) || !std::isfinite(K[2]) || !std::isfinite(K[3]))
@@ -1174,7 +1174,14 @@ IntegrateStats PointMap::integrate_depth(const float* depth, const float* probs,
     const double xc = (double(u) - K[2]) / K[0] * z, yc = (double(v) - K[3]) / K[1] * z;
     for (int a = 0; a < 3; ++a)
       pts[r * 3 + a] = float(T[a * 4] * xc + T[a * 4 + 1] * yc + T[a * 4 + 2] * z + T[a * 4 + 3]);
-    std::memcpy(&rows[size_t(r) * M_], probs + pix * M_, sizeof(float) * M_);
+    int64_t row = pix;
+    if (index) {
+      row = index[pix];
+      if (row < 0 || row >= table_rows)
+        throw InputError("probability index " + std::to_string(row) + " of pixel " + std::to_string(pix) +
+                         " is outside the table's [0, " + std::to_string(table_rows) + ") rows");
+    }
+    std::memcpy(&rows[size_t(r) * M_], probs + row * M_, sizeof(float) * M_);
   }
   return integrate(pts.data(), rows.data(), k);
 }

@@ -89,10 +89,12 @@ class PointMap {
   // in a random order fixed by `seed`, of an H x W planar depth image (metres) with a pinhole
   // camera (fx, fy, cx, cy; pixel centres at integers) and a row-major 4x4 camera-to-world
   // pose (OpenCV camera axes), and integrates them with their rows of `probs` (H*W*M) in the
-  // drawn order. Fewer valid pixels: all of them, in a random order.
+  // drawn order. Fewer valid pixels: all of them, in a random order. With `index` (H*W rows
+  // of `probs`, which then holds `table_rows` rows of M), pixel p's row is probs[index[p]]; an
+  // index of a drawn pixel outside [0, table_rows) throws before anything changes.
   IntegrateStats integrate_depth(const float* depth, const float* probs, int64_t H, int64_t W,
                                  const double* intrinsics, const double* pose, int64_t num_samples,
-                                 uint64_t seed);
+                                 uint64_t seed, const int64_t* index = nullptr, int64_t table_rows = 0);
 
   // Adds the points of a saved map verbatim: rows must be normalised and points at least
   // merge_radius apart (checked; on failure a partly filled map is left, so use a fresh map).

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <stdexcept>
 
 namespace navfusion {
@@ -35,6 +36,9 @@ void TriangleRasterizer::visible_faces(const double* T, const PinholeCamera& cam
   const int W = cam.width, H = cam.height;
   std::fill(prim, prim + int64_t(W) * H, -1);
   inv_z_.assign(int64_t(W) * H, 0.0);
+  tiles_x_ = (W + kTile - 1) / kTile;
+  tile_min_.assign(size_t(tiles_x_) * ((H + kTile - 1) / kTile), 0.0);
+  tile_dirty_.assign(tile_min_.size(), 0);
 
   // World -> camera: x_c = R^T (x_w - t), R's columns being the camera axes in the world.
   const double t0 = T[3], t1 = T[7], t2 = T[11];
@@ -61,10 +65,28 @@ void TriangleRasterizer::visible_faces(const double* T, const PinholeCamera& cam
     }
   }
 
+  // The triangles not wholly outside one frustum plane, nearest first (by the nearest vertex,
+  // in 1/16 m buckets): the occlusion tiles then skip most triangles behind others. Among
+  // triangles with the same 1/z at a pixel the lowest index wins, so the order changes nothing
+  // in the result (the same as drawing in index order with a strict depth test).
   const int F = static_cast<int>(num_faces());
+  order_.clear();
+  bucket_of_.clear();
+  bucket_start_.assign(kBuckets + 1, 0);
   for (int f = 0; f < F; ++f) {
     const int32_t* idx = &faces_[3 * f];
     if (code_[idx[0]] & code_[idx[1]] & code_[idx[2]]) continue;  // wholly outside one plane
+    const double z = std::min({cam_[3 * idx[0] + 2], cam_[3 * idx[1] + 2], cam_[3 * idx[2] + 2]});
+    const int b = z <= 0.0 ? 0 : static_cast<int>(std::min(z * 16.0, double(kBuckets - 1)));
+    order_.push_back(f);
+    bucket_of_.push_back(static_cast<uint16_t>(b));
+    ++bucket_start_[b + 1];
+  }
+  for (int b = 0; b < kBuckets; ++b) bucket_start_[b + 1] += bucket_start_[b];
+  sorted_.resize(order_.size());
+  for (size_t k = 0; k < order_.size(); ++k) sorted_[bucket_start_[bucket_of_[k]]++] = order_[k];
+  for (const int f : sorted_) {
+    const int32_t* idx = &faces_[3 * f];
     const double* a = &cam_[3 * idx[0]];
     const double* b = &cam_[3 * idx[1]];
     const double* c = &cam_[3 * idx[2]];
@@ -155,6 +177,7 @@ void TriangleRasterizer::rasterize(int f, const Edge* edges, int n, double umin,
   const int c1 = static_cast<int>(std::floor(std::min(umax, W - 1.0)));
   const int r0 = static_cast<int>(std::ceil(std::max(vmin, 0.0)));
   const int r1 = static_cast<int>(std::floor(std::min(vmax, H - 1.0)));
+  if (c0 > c1 || r0 > r1 || occluded(c0, c1, r0, r1, plane, W, H)) return;
   // Per edge the inside value s * orient(...) at pixel (u, r) is slope * u + alpha * r + beta:
   // linear along a row, so each edge bounds the row's span analytically.
   double inv_slope[4], alpha[4], beta[4];
@@ -196,9 +219,39 @@ void TriangleRasterizer::rasterize(int f, const Edge* edges, int n, double umin,
     double* zrow = inv_z_.data() + int64_t(r) * W;
     for (int c = a; c <= b; ++c) {
       const double iz = plane[0] * c + row_z;
-      if (iz > zrow[c]) zrow[c] = iz, prow[c] = f;
+      if (iz > zrow[c] || (iz == zrow[c] && f < prow[c] && iz > 0.0)) zrow[c] = iz, prow[c] = f;
+    }
+    if (a <= b) {
+      uint8_t* dirty = &tile_dirty_[size_t(r / kTile) * tiles_x_];
+      for (int t = a / kTile; t <= b / kTile; ++t) dirty[t] = 1;
     }
   }
+}
+
+bool TriangleRasterizer::occluded(int c0, int c1, int r0, int r1, const double plane[3], int W, int H) {
+  // The plane's 1/z is affine in (u, v): over the box it is largest at a corner. The margin
+  // covers the rounding of the pixel loop's evaluation (~1e-16 of the terms) many times over.
+  const double p0 = plane[0], p1 = plane[1], p2 = plane[2];
+  const double top = p1 * r0 + p2, bottom = p1 * r1 + p2;
+  double bound = std::max(std::max(p0 * c0 + top, p0 * c1 + top), std::max(p0 * c0 + bottom, p0 * c1 + bottom));
+  bound += 1e-9 * (std::fabs(p0) * (c1 + 1) + std::fabs(p1) * (r1 + 1) + std::fabs(p2));
+  if (!(bound == bound)) return false;  // NaN: rasterise (and let the exact test decide)
+  for (int ty = r0 / kTile; ty <= r1 / kTile; ++ty)
+    for (int tx = c0 / kTile; tx <= c1 / kTile; ++tx) {
+      const size_t t = size_t(ty) * tiles_x_ + tx;
+      if (tile_dirty_[t]) {
+        const int ya = ty * kTile, yb = std::min(H, ya + kTile), xa = tx * kTile, xb = std::min(W, xa + kTile);
+        double lo = std::numeric_limits<double>::infinity();
+        for (int y = ya; y < yb; ++y) {
+          const double* z = inv_z_.data() + int64_t(y) * W;
+          for (int x = xa; x < xb; ++x) lo = std::min(lo, z[x]);
+        }
+        tile_min_[t] = lo;
+        tile_dirty_[t] = 0;
+      }
+      if (!(tile_min_[t] > bound)) return false;
+    }
+  return true;
 }
 
 namespace {

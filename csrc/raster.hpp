@@ -76,6 +76,10 @@ class TriangleRasterizer {
   };
   void rasterize(int f, const Edge* edges, int n, double umin, double umax, double vmin,
                  double vmax, const double plane[3], const PinholeCamera& cam, int32_t* prim);
+  // Whether every pixel centre of the box [c0, c1] x [r0, r1] already holds a 1/z above any
+  // the plane can reach there: then the triangle would win no pixel and is skipped, which
+  // leaves the result exactly as it was (the order of the triangles is unchanged).
+  bool occluded(int c0, int c1, int r0, int r1, const double plane[3], int W, int H);
   void clip_and_rasterize(int f, const int32_t* idx, const double plane[3],
                           const PinholeCamera& cam, int32_t* prim);
 
@@ -85,7 +89,16 @@ class TriangleRasterizer {
   std::vector<double> cam_;      // V*3
   std::vector<double> uv_;       // V*2
   std::vector<uint8_t> code_;    // V
-  std::vector<double> inv_z_;    // H*W
+  std::vector<double> inv_z_;
+  static constexpr int kBuckets = 512;  // depth buckets of 1/16 m for the near-to-far order
+  std::vector<int32_t> order_, sorted_, bucket_start_;
+  std::vector<uint16_t> bucket_of_;
+  // Occlusion tiles of kTile x kTile pixels: the smallest 1/z in each (0 while a pixel is
+  // uncovered), recomputed when a tile was written since (dirty).
+  static constexpr int kTile = 8;
+  int tiles_x_ = 0;
+  std::vector<double> tile_min_;
+  std::vector<uint8_t> tile_dirty_;    // H*W
   // Per camera (rebuilt when it changes): ray slopes (W, H) and 1 / |ray| per pixel.
   void prepare_rays(const PinholeCamera& cam);
   PinholeCamera rays_for_;

@@ -25,6 +25,7 @@ import numpy as np
 
 from navfusion import _fusion
 from navfusion.camera import Intrinsics
+from navfusion.probabilities import IndexedProbabilities
 
 CapacityError = _fusion.CapacityError
 IDENTIFY_RULES = {"two_ring": 0, "release": 1}
@@ -148,7 +149,8 @@ class PointMap:
 
         depth: (H, W) float32 planar depth in metres (<= 0 or non-finite = invalid pixel).
         probs_image: (H, W, M) float32 per-pixel probabilities (validated like `integrate`
-            for the drawn pixels).
+            for the drawn pixels), or the same as `IndexedProbabilities` (read without the
+            dense image).
         intrinsics: `navfusion.camera.Intrinsics` or (fx, fy, cx, cy) (pixel centres at
             integer coordinates).
         pose: (4, 4) camera-to-world transform (OpenCV camera axes: x right, y down, z forward).
@@ -158,7 +160,9 @@ class PointMap:
         The sampling and back-projection run in C++ (a partial Fisher-Yates shuffle).
         """
         depth = _float32_image(depth, 2, "depth")
-        probs_image = _float32_image(probs_image, 3, "probs_image")
+        indexed = isinstance(probs_image, IndexedProbabilities)
+        if not indexed:
+            probs_image = _float32_image(probs_image, 3, "probs_image")
         if probs_image.shape != depth.shape + (self.num_classes,):
             raise ValueError(f"probs_image must have shape {depth.shape + (self.num_classes,)}, "
                              f"got {probs_image.shape}")
@@ -179,8 +183,12 @@ class PointMap:
             seed = int(np.random.default_rng().integers(0, 2**63))
         elif not 0 <= int(seed) < 2**64:
             raise ValueError(f"seed must be in [0, 2^64), got {seed}")
-        s = self._core.integrate_depth(depth, probs_image, np.ascontiguousarray(K), pose,
-                                       int(num_samples), int(seed))
+        if indexed:
+            s = self._core.integrate_depth_indexed(depth, probs_image.table, np.ascontiguousarray(probs_image.index),
+                                                   np.ascontiguousarray(K), pose, int(num_samples), int(seed))
+        else:
+            s = self._core.integrate_depth(depth, probs_image, np.ascontiguousarray(K), pose,
+                                           int(num_samples), int(seed))
         return IntegrateStats(int(s.inserted), int(s.fused))
 
     def clear(self) -> None:

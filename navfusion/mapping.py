@@ -30,6 +30,7 @@ import numpy as np
 
 from navfusion import _mapping
 from navfusion.camera import Intrinsics
+from navfusion.probabilities import IndexedProbabilities
 
 OBSTACLE, EXPLORED, FIRST_CATEGORY = 0, 1, 2
 MAX_COORDINATE_M = 1e6  # poses beyond this are refused (far outside any map)
@@ -301,7 +302,8 @@ class SemanticMap2D:
         """Project one frame into the map.
 
         depth: (H, W) float planar depth, metres; 0 = invalid, >= max_depth_m = no return.
-        semantic: (H, W, M + 1) float probabilities, background last, or None (no categories).
+        semantic: (H, W, M + 1) float probabilities, background last, or None (no categories),
+            or the same as `IndexedProbabilities` (read without the dense image).
         camera_to_world: (4, 4) camera (OpenCV axes) to episode frame, e.g.
             `camera_to_world(x, y, heading, camera_height_m)`.
         agent_pose: (x, y, heading) in the episode frame (metres, radians); its disc is marked
@@ -313,13 +315,16 @@ class SemanticMap2D:
         cfg = self.config
         d, semantic, T, pose, geo = self._check_frame(depth, semantic, camera_to_world, agent_pose)
         k, s = cfg.pixel_stride, cfg.cell_size_m
-        if semantic is not None:
+        index = None
+        if isinstance(semantic, IndexedProbabilities):
+            semantic, index = semantic.table, semantic.index[::k, ::k]
+        elif semantic is not None:
             semantic = semantic[::k, ::k]
             if semantic.dtype != np.float32:
                 semantic = semantic.astype(np.float32)  # read as float32, like the depth
         lo, hi = cfg.obstacle_height_m
         touched, new_explored, new_obstacles, num_points, r0, r1, c0, c1 = _mapping.update_map(
-            d, semantic, geo.u, geo.v, T, self._directions(geo, T), float(pose[0]), float(pose[1]),
+            d, semantic, index, geo.u, geo.v, T, self._directions(geo, T), float(pose[0]), float(pose[1]),
             self._full, self._traversable, self._category_max, s, cfg.max_depth_m, lo, hi,
             cfg.camera_height_m, cfg.category_min_prob, self._inflation, self._footprint, self._foot_r)
         if not touched:  # the whole view lies outside the map
@@ -335,6 +340,8 @@ class SemanticMap2D:
         Unlike `update`, a bad semantic value is found only after the explored and obstacle
         channels have changed."""
         cfg = self.config
+        if isinstance(semantic, IndexedProbabilities):
+            semantic = semantic.dense()
         d, semantic, T, pose, geo = self._check_frame(depth, semantic, camera_to_world, agent_pose)
         k, s, n = cfg.pixel_stride, cfg.cell_size_m, self._n
         max_depth = np.float32(cfg.max_depth_m)
@@ -412,7 +419,11 @@ class SemanticMap2D:
         cfg = self.config
         depth = _check_image(depth, "depth", 2)
         H, W = depth.shape
-        if semantic is not None:
+        if isinstance(semantic, IndexedProbabilities):
+            if semantic.shape != (H, W, cfg.num_categories + 1):
+                raise ValueError(f"semantic must have shape {(H, W, cfg.num_categories + 1)} "
+                                 f"(H, W, M + 1), got {semantic.shape}")
+        elif semantic is not None:
             semantic = _check_image(semantic, "semantic", 3)
             if semantic.shape != (H, W, cfg.num_categories + 1):
                 raise ValueError(f"semantic must have shape {(H, W, cfg.num_categories + 1)} "

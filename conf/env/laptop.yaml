@@ -14,6 +14,7 @@ world:
   height: 120
   max_steps: 500
   predictor: noisy        # a segmenter's errors (docs/predictor.md), as in evaluation
+  semantic_format: indexed  # the predictor's rows + per-pixel index: same values, no dense image
   episodes_per_house: 10  # a new house every 10 episodes per world
 agent:
   decision_interval: 25

@@ -10,6 +10,7 @@ max_depth: 5.0
 renderer: raster         # raster (C++, fast) | embree (ray casting) | pybullet
 predictor: noisy         # noisy (a segmenter's errors, docs/predictor.md) | oracle (ground truth)
 predictor_kwargs: {}
+semantic_format: indexed  # obs["semantic"] as rows + per-pixel index (same values, no 1.7 MB image a frame) | dense
 sliding: true            # slide along walls on collision (Habitat)
 max_steps: 500
 success_mode: paper      # paper: STOP within success_distance of a goal object | habitat: within 0.1 m of a view point

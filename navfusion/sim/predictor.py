@@ -35,6 +35,7 @@ import math
 import numpy as np
 
 from navfusion.sim.categories import MP3D21, CategorySet
+from navfusion.probabilities import IndexedProbabilities
 
 # Probability that the net believes the right category in one close (<= near_m), frontal
 # view. Design targets in the range reported for RedNet / Mask R-CNN on indoor scenes, not
@@ -167,12 +168,15 @@ class OraclePredictor:
 
     def predict(self, frame, rng: np.random.Generator | None = None) -> np.ndarray:
         """(H, W, M + 1) float32 one-hot probabilities of `frame.category`; `rng` is unused."""
+        return self.predict_indexed(frame, rng).dense()
+
+    def predict_indexed(self, frame, rng: np.random.Generator | None = None) -> IndexedProbabilities:
+        """`predict` as the M + 1 one-hot rows and the row of each pixel."""
         category = frame.category if hasattr(frame, "category") else None
         if not isinstance(category, np.ndarray) or category.ndim != 2 or category.dtype.kind not in "iu":
             raise TypeError("frame.category must be an (H, W) integer array")
         _check_categories(category, self.category_set.num_categories)
-        out = np.take(self._table, category.ravel().astype(np.intp) + 1, axis=0)
-        return out.reshape(*category.shape, -1)
+        return IndexedProbabilities(self._table, category.astype(np.int64) + 1)
 
 
 def _hash_uniform(ids: np.ndarray, seed: int, salt: int) -> np.ndarray:
@@ -433,6 +437,11 @@ class NoisyPredictor:
         frame: a `navfusion.sim.render.Frame` (category, instance, depth, cos_incidence are
         read; rgb is not). Deterministic given the frame, `seed` and the state of `rng`.
         """
+        return self.predict_indexed(frame, rng).dense()
+
+    def predict_indexed(self, frame, rng: np.random.Generator) -> IndexedProbabilities:
+        """`predict` as one probability row per combo (an instance in one noise cell) and the
+        combo of each pixel: the same values, without writing the (H, W, M + 1) image."""
         if not isinstance(rng, np.random.Generator):
             raise TypeError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
         category, instance, depth, cos_incidence = _frame_arrays(frame)
@@ -480,7 +489,7 @@ class NoisyPredictor:
         np.clip(Z, -80.0, 80.0, out=Z)
         np.exp(Z, out=Z)
         Z /= (Z @ np.ones(K, dtype=np.float32))[:, None]
-        return np.take(Z, combo, axis=0).reshape(H, W, K)
+        return IndexedProbabilities(Z, combo.reshape(H, W))
 
     def _view_quality(self, combo, combo_pixel, combo_seg, n_seg, depth, cos_incidence):
         """Mean depth (m) and view quality of each combo, and the quality of each segment.

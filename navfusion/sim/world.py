@@ -9,7 +9,9 @@ plays schedule entry k, so a seed always gives the same house, episode and obser
 regions are cached until the schedule moves to another house.
 
 Observations (dict): rgb (H, W, 3) uint8; depth (H, W) float32 metres (0 = invalid);
-semantic (H, W, M + 1) float32 probabilities from the predictor; pose (3,) float32
+semantic (H, W, M + 1) float32 probabilities from the predictor (with
+semantic_format="indexed" the same values as a `navfusion.probabilities.IndexedProbabilities`,
+which the agent's fusion and map read without the dense image); pose (3,) float32
 (x, y, heading) relative to the episode start (start = origin, x along the start heading, y
 to its left, heading CCW), from odometry readings when pose_noise is on; camera_pose (4, 4)
 float32 camera-to-episode-frame transform (OpenCV camera axes, episode frame z up with the
@@ -45,6 +47,8 @@ class WorldConfig:
     min_depth, max_depth: depth sensor range, metres. renderer: "raster" (C++ rasteriser, the
     default), "embree" (ray casting, the reference) or "pybullet".
     predictor: "oracle" or "noisy" (predictor_kwargs go to its constructor).
+    semantic_format: obs["semantic"] as a "dense" (H, W, M + 1) array or "indexed"
+    (`IndexedProbabilities`: one row per predictor piece and the row of each pixel; same values).
     depth_noise: "none", "gaussian" (Habitat intensity 0.2 × level on the sensor range) or
     "redwood" (noise multiplier = level); depth_noise_level: that level.
     actuation_noise: PyRobot noise multiplier (0 = exact motion), controller "ilqr" or
@@ -66,6 +70,7 @@ class WorldConfig:
     renderer: str = "raster"
     predictor: str = "oracle"
     predictor_kwargs: dict = field(default_factory=dict)
+    semantic_format: str = "dense"
     depth_noise: str = "none"
     depth_noise_level: float = 1.0
     actuation_noise: float = 0.0
@@ -80,6 +85,7 @@ class WorldConfig:
 
     def __post_init__(self):
         choices = {"split": SPLITS, "renderer": RENDERERS, "predictor": PREDICTORS,
+                   "semantic_format": ("dense", "indexed"),
                    "depth_noise": DEPTH_NOISES, "success_mode": SUCCESS_MODES,
                    "controller": tuple(ACTUATION_NOISE)}
         for name, allowed in choices.items():
@@ -325,7 +331,10 @@ class ObjectNavWorld:
         depth = frame.depth
         if self._depth_noise is not None:
             depth = self._depth_noise(depth, self._rng_depth)
-        semantic = cache.predictor.predict(frame, self._rng_predictor)
+        if self.config.semantic_format == "indexed":
+            semantic = cache.predictor.predict_indexed(frame, self._rng_predictor)
+        else:
+            semantic = cache.predictor.predict(frame, self._rng_predictor)
         pose = self.pose
         return {
             "rgb": frame.rgb,
