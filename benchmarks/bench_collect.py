@@ -42,7 +42,7 @@ from navfusion.sim.world import ObjectNavWorld  # noqa: E402
 def env_config(points: int = 1024, map_size: int = 60, num_worlds: int = 1, split: str = "val",
                map_dtype: str = "uint8") -> dict:
     return {"world": {"split": split, "width": 160, "height": 120, "predictor": "noisy", "max_steps": 500,
-                      "episodes_per_house": 50, "semantic_format": "indexed"},
+                      "episodes_per_house": 50, "semantic_format": "indexed", "rgb": False},
             "agent": {"observation_points": points}, "num_worlds": num_worlds, "map_size": map_size,
             "map_dtype": map_dtype, "seed": 0}
 

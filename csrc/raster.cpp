@@ -321,14 +321,16 @@ void TriangleRasterizer::render(const double* T, const PinholeCamera& cam, const
       const uint8_t* col = kBlack;
       if (palette) {
         depth = num / n_dot_d;
-        const float x = of[0] + depth * dx, y = of[1] + depth * dy, z = of[2] + depth * dz;
-        const int tone = (floor_int(x * cells + shift) + floor_int(y * cells + shift) +
-                          floor_int(z * cells + shift)) & 1;
-        col = palette + 3 * tone;
+        if (out.rgb) {
+          const float x = of[0] + depth * dx, y = of[1] + depth * dy, z = of[2] + depth * dz;
+          const int tone = (floor_int(x * cells + shift) + floor_int(y * cells + shift) +
+                            floor_int(z * cells + shift)) & 1;
+          col = palette + 3 * tone;
+        }
       }
       out.cos_incidence[p] = std::fabs(n_dot_d) * inv_len_[p];
       out.depth[p] = (depth < min_depth || depth > max_depth) ? 0.0f : depth;
-      out.rgb[3 * p] = col[0], out.rgb[3 * p + 1] = col[1], out.rgb[3 * p + 2] = col[2];
+      if (out.rgb) out.rgb[3 * p] = col[0], out.rgb[3 * p + 1] = col[1], out.rgb[3 * p + 2] = col[2];
       out.category[p] = category;
       out.instance[p] = instance;
     }

@@ -43,7 +43,7 @@ struct FrameBuffers {
   int32_t* prim;
   float* depth;
   float* cos_incidence;
-  uint8_t* rgb;
+  uint8_t* rgb;  // null: no colour is computed
   int16_t* category;
   int32_t* instance;
 };

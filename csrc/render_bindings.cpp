@@ -98,26 +98,28 @@ PYBIND11_MODULE(_render, m) {
       .def_property_readonly("num_faces", [](const Renderer& r) { return r.raster.num_faces(); })
       .def("render",
            [](Renderer& r, const Array<double>& pose, int width, int height, double fx, double fy,
-              double cx, double cy, float min_depth, float max_depth) {
+              double cx, double cy, float min_depth, float max_depth, bool with_rgb) {
              if (pose.size() != 16) throw std::invalid_argument("pose must be (4, 4)");
              const PinholeCamera cam{width, height, fx, fy, cx, cy};
              const py::ssize_t H = height, W = width;
              py::array_t<int32_t> prim({H, W});
              py::array_t<float> depth({H, W}), cosine({H, W});
-             py::array_t<uint8_t> rgb({H, W, py::ssize_t(3)});
+             py::array_t<uint8_t> rgb(with_rgb ? std::vector<py::ssize_t>{H, W, 3} : std::vector<py::ssize_t>{0});
              py::array_t<int16_t> category({H, W});
              py::array_t<int32_t> instance({H, W});
              navfusion::FrameBuffers out{prim.mutable_data(), depth.mutable_data(), cosine.mutable_data(),
-                                         rgb.mutable_data(), category.mutable_data(), instance.mutable_data()};
+                                         with_rgb ? rgb.mutable_data() : nullptr, category.mutable_data(),
+                                         instance.mutable_data()};
              {
                py::gil_scoped_release release;
                r.raster.render(pose.data(), cam, r.shading, min_depth, max_depth, out);
              }
-             return py::make_tuple(prim, depth, cosine, rgb, category, instance);
+             return py::make_tuple(prim, depth, cosine, with_rgb ? py::object(rgb) : py::object(py::none()),
+                                   category, instance);
            },
            py::arg("pose"), py::arg("width"), py::arg("height"), py::arg("fx"), py::arg("fy"),
-           py::arg("cx"), py::arg("cy"), py::arg("min_depth"), py::arg("max_depth"),
-           "Render one frame: (prim, depth, cos_incidence, rgb, category, instance) arrays.")
+           py::arg("cx"), py::arg("cy"), py::arg("min_depth"), py::arg("max_depth"), py::arg("with_rgb") = true,
+           "Render one frame: (prim, depth, cos_incidence, rgb or None, category, instance) arrays.")
       .def("visible_faces",
            [](Renderer& r, const Array<double>& pose, int width, int height, double fx, double fy,
               double cx, double cy) {

@@ -362,3 +362,14 @@ def test_raster_clips_triangles_behind_the_camera():
         a, b = embree.render(T), raster.render(T)
         assert np.mean(np.abs(a.depth - b.depth) < 1e-4) >= 0.999
 
+
+
+@pytest.mark.parametrize("name", ["raster", "embree"])
+def test_rgb_false_leaves_everything_else_unchanged(furnished, name):
+    r = make_renderer(name, furnished, Intrinsics.from_hfov(80, 60, 79.0), CATEGORIES)
+    for x, y, heading, tilt in VIEWS:
+        T = camera_to_world(x, y, heading, 0.88, tilt)
+        a, b = r.render(T), r.render(T, rgb=False)
+        assert a.rgb.shape == (60, 80, 3) and b.rgb is None
+        for field in ("depth", "category", "instance", "cos_incidence"):
+            np.testing.assert_array_equal(getattr(a, field), getattr(b, field))

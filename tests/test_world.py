@@ -339,3 +339,13 @@ def test_a_house_computes_its_goal_regions_once(monkeypatch):
     for k in range(1, 10):
         w.reset(seed=k)
     w.close()
+
+
+def test_rgb_false_drops_only_the_colour_image():
+    a = ObjectNavWorld(WorldConfig(**SMALL)).reset(seed=0)
+    b = ObjectNavWorld(WorldConfig(**dict(SMALL, rgb=False))).reset(seed=0)
+    assert a["rgb"] is not None and b["rgb"] is None
+    for key in ("depth", "semantic", "pose", "camera_pose"):
+        np.testing.assert_array_equal(a[key], b[key])
+    with pytest.raises(TypeError, match="rgb"):
+        WorldConfig(rgb="no")

@@ -15,6 +15,7 @@ world:
   max_steps: 500
   predictor: noisy
   semantic_format: indexed  # the predictor's rows + per-pixel index: same values, no dense image
+  rgb: false               # no colour image: the agent and the predictor do not read it
   episodes_per_house: 50  # a new house (~0.6 s to build here, ~1.2 s on the GPU machine) every 50 episodes per world
 agent:
   decision_interval: 25

@@ -15,6 +15,7 @@ world:
   max_steps: 500
   predictor: noisy        # a segmenter's errors (docs/predictor.md), as in evaluation
   semantic_format: indexed  # the predictor's rows + per-pixel index: same values, no dense image
+  rgb: false               # no colour image: the agent and the predictor do not read it
   episodes_per_house: 10  # a new house every 10 episodes per world
 agent:
   decision_interval: 25

@@ -44,14 +44,14 @@ _CHECKER_DARK = 0.82
 class Frame:
     """One rendered view. H, W are the camera's height and width in pixels.
 
-    rgb: (H, W, 3) uint8. depth: (H, W) float32 planar depth in metres, 0 where nothing was
+    rgb: (H, W, 3) uint8, or None when the renderer was asked for no colour. depth: (H, W) float32 planar depth in metres, 0 where nothing was
     hit or the depth lies outside [min_depth, max_depth]. category: (H, W) int16 goal category
     id, -1 for background or no hit. instance: (H, W) int32 object instance id, -1 for
     structure or no hit. cos_incidence: (H, W) float32 |cos| of the angle between the viewing
     ray and the surface normal, 0 where nothing was hit.
     """
 
-    rgb: np.ndarray
+    rgb: np.ndarray | None
     depth: np.ndarray
     category: np.ndarray
     instance: np.ndarray
@@ -154,7 +154,7 @@ class FaceIdRenderer(ABC):
     """Base of both renderers: a back end finds, per pixel, the id of the visible triangle (and
     optionally its depth); everything else is looked up in the shared `FaceTables`.
 
-    Subclasses implement `render(camera_to_world) -> Frame` and `close()`.
+    Subclasses implement `render(camera_to_world, rgb=True) -> Frame` and `close()`.
     """
 
     def __init__(self, house, intrinsics: Intrinsics, category_set: CategorySet,
@@ -177,13 +177,13 @@ class FaceIdRenderer(ABC):
         return self._rays_cam @ T[:3, :3].astype(np.float32).T
 
     def assemble(self, prim: np.ndarray, directions: np.ndarray, origin: np.ndarray,
-                 depth: np.ndarray | None = None) -> Frame:
+                 depth: np.ndarray | None = None, rgb: bool = True) -> Frame:
         """Build the Frame from per-pixel triangle ids.
 
         prim: (H*W,) int32 triangle id, -1 = no hit. directions: (H*W, 3) float32 from
         `world_directions`. origin: (3,) camera centre, metres. depth: (H*W,) float32 planar
         depth measured by the back end, or None to intersect the ray with the hit triangle's
-        plane (exact for a ray caster).
+        plane (exact for a ray caster). rgb: False leaves the colour out (Frame.rgb None).
         """
         t = self.tables
         H, W = self.intrinsics.height, self.intrinsics.width
@@ -196,15 +196,17 @@ class FaceIdRenderer(ABC):
         depth = depth.astype(np.float32, copy=False)
         cos_incidence = np.abs(n_dot_d) * self._inv_ray_length
 
-        ox, oy, oz = (float(v) for v in origin)
-        tone = checker_tone(ox + depth * directions[:, 0], oy + depth * directions[:, 1],
-                            oz + depth * directions[:, 2])
-        # No-hit pixels index rows -2 / -1: both belong to the black sentinel face.
-        rgb = t.palette.take(2 * prim + tone, axis=0)
+        colour = None
+        if rgb:
+            ox, oy, oz = (float(v) for v in origin)
+            tone = checker_tone(ox + depth * directions[:, 0], oy + depth * directions[:, 1],
+                                oz + depth * directions[:, 2])
+            # No-hit pixels index rows -2 / -1: both belong to the black sentinel face.
+            colour = t.palette.take(2 * prim + tone, axis=0).reshape(H, W, 3)
 
         depth[(depth < self.min_depth) | (depth > self.max_depth)] = 0.0
         return Frame(
-            rgb=rgb.reshape(H, W, 3),
+            rgb=colour,
             depth=depth.reshape(H, W),
             category=t.category.take(prim).reshape(H, W),
             instance=t.instance.take(prim).reshape(H, W),
@@ -212,8 +214,9 @@ class FaceIdRenderer(ABC):
         )
 
     @abstractmethod
-    def render(self, camera_to_world: np.ndarray) -> Frame:
-        """Render the view of a camera with pose `camera_to_world` ((4, 4), camera-to-world)."""
+    def render(self, camera_to_world: np.ndarray, rgb: bool = True) -> Frame:
+        """Render the view of a camera with pose `camera_to_world` ((4, 4), camera-to-world);
+        rgb=False skips the colour image (Frame.rgb None; everything else is the same)."""
 
     def close(self) -> None:
         """Release back-end resources (idempotent)."""
@@ -243,14 +246,14 @@ class EmbreeRenderer(FaceIdRenderer):
         TriangleMesh(scene=self._scene, vertices=self.tables.vertices, indices=self.tables.faces)
         self._origins = np.empty_like(self._rays_cam)
 
-    def render(self, camera_to_world: np.ndarray) -> Frame:
+    def render(self, camera_to_world: np.ndarray, rgb: bool = True) -> Frame:
         """Render the view of a camera with pose `camera_to_world` ((4, 4), camera-to-world)."""
         T = check_pose(camera_to_world)
         directions = self.world_directions(T)
         origin = T[:3, 3]
         self._origins[:] = origin.astype(np.float32)
         prim = self._scene.run(self._origins, directions)
-        return self.assemble(prim, directions, origin)
+        return self.assemble(prim, directions, origin, rgb=rgb)
 
 
 class RasterRenderer(FaceIdRenderer):
@@ -269,12 +272,12 @@ class RasterRenderer(FaceIdRenderer):
         i = intrinsics
         self._camera = (i.width, i.height, i.fx, i.fy, i.cx, i.cy)
 
-    def render(self, camera_to_world: np.ndarray) -> Frame:
+    def render(self, camera_to_world: np.ndarray, rgb: bool = True) -> Frame:
         """Render the view of a camera with pose `camera_to_world` ((4, 4), camera-to-world)."""
         T = np.ascontiguousarray(check_pose(camera_to_world))
-        _, depth, cos_incidence, rgb, category, instance = self._raster.render(
-            T, *self._camera, self.min_depth, self.max_depth)
-        return Frame(rgb=rgb, depth=depth, category=category, instance=instance, cos_incidence=cos_incidence)
+        _, depth, cos_incidence, colour, category, instance = self._raster.render(
+            T, *self._camera, self.min_depth, self.max_depth, bool(rgb))
+        return Frame(rgb=colour, depth=depth, category=category, instance=instance, cos_incidence=cos_incidence)
 
     def visible_faces(self, camera_to_world: np.ndarray) -> np.ndarray:
         """(H, W) int32 id of the triangle seen at each pixel centre, -1 where none."""

@@ -22,6 +22,7 @@ import struct
 import tempfile
 import warnings
 import zlib
+from dataclasses import replace
 
 import numpy as np
 
@@ -241,13 +242,14 @@ class PybulletRenderer(FaceIdRenderer):
         depth = np.where(hit, far * near / (far - (far - near) * zbuf), 0.0).astype(np.float32)
         return np.asarray(rgba, dtype=np.uint8).reshape(H * W, 4), depth, hit, seg
 
-    def render(self, camera_to_world: np.ndarray) -> Frame:
+    def render(self, camera_to_world: np.ndarray, rgb: bool = True) -> Frame:
         """Render the view of a camera with pose `camera_to_world` ((4, 4), camera-to-world)."""
         if self._client is None:
             raise RuntimeError("render() on a closed PybulletRenderer")
         T = check_pose(camera_to_world)
         if self.uses_egl:
-            return self._render_groups(T)
+            frame = self._render_groups(T)
+            return frame if rgb else replace(frame, rgb=None)
         rgba, depth, hit, _ = self._capture(T, self._p.ER_NO_SEGMENTATION_MASK)
         code = (rgba[:, 0].astype(np.int32) | (rgba[:, 1].astype(np.int32) << 8)
                 | (rgba[:, 2].astype(np.int32) << 16))
@@ -255,7 +257,7 @@ class PybulletRenderer(FaceIdRenderer):
         prim = np.where(hit, code - 1, -1).astype(np.int32)
         prim[prim >= self.tables.num_faces] = -1
         depth[prim < 0] = 0.0
-        return self.assemble(prim, self.world_directions(T), T[:3, 3], depth=depth)
+        return self.assemble(prim, self.world_directions(T), T[:3, 3], depth=depth, rgb=rgb)
 
     def _render_groups(self, T: np.ndarray) -> Frame:
         W, H = self.intrinsics.width, self.intrinsics.height

@@ -8,7 +8,7 @@ plays schedule entry k, so a seed always gives the same house, episode and obser
 `reset()` plays the next entry. The current house, its NavGrid, episodes, renderer and goal
 regions are cached until the schedule moves to another house.
 
-Observations (dict): rgb (H, W, 3) uint8; depth (H, W) float32 metres (0 = invalid);
+Observations (dict): rgb (H, W, 3) uint8 (None with rgb=False); depth (H, W) float32 metres (0 = invalid);
 semantic (H, W, M + 1) float32 probabilities from the predictor (with
 semantic_format="indexed" the same values as a `navfusion.probabilities.IndexedProbabilities`,
 which the agent's fusion and map read without the dense image); pose (3,) float32
@@ -47,7 +47,8 @@ class WorldConfig:
     min_depth, max_depth: depth sensor range, metres. renderer: "raster" (C++ rasteriser, the
     default), "embree" (ray casting, the reference) or "pybullet".
     predictor: "oracle" or "noisy" (predictor_kwargs go to its constructor).
-    semantic_format: obs["semantic"] as a "dense" (H, W, M + 1) array or "indexed"
+    rgb: render the colour image (False: obs["rgb"] is None; the agent and the predictor do
+    not read it). semantic_format: obs["semantic"] as a "dense" (H, W, M + 1) array or "indexed"
     (`IndexedProbabilities`: one row per predictor piece and the row of each pixel; same values).
     depth_noise: "none", "gaussian" (Habitat intensity 0.2 × level on the sensor range) or
     "redwood" (noise multiplier = level); depth_noise_level: that level.
@@ -70,6 +71,7 @@ class WorldConfig:
     renderer: str = "raster"
     predictor: str = "oracle"
     predictor_kwargs: dict = field(default_factory=dict)
+    rgb: bool = True
     semantic_format: str = "dense"
     depth_noise: str = "none"
     depth_noise_level: float = 1.0
@@ -110,6 +112,8 @@ class WorldConfig:
             raise ValueError(f"WorldConfig.hfov_deg must lie in (0, 180), got {self.hfov_deg}")
         if not self.min_depth < self.max_depth:
             raise ValueError(f"WorldConfig needs min_depth < max_depth, got {self.min_depth}, {self.max_depth}")
+        if not isinstance(self.rgb, (bool, np.bool_)):
+            raise TypeError(f"WorldConfig.rgb must be a bool, got {self.rgb!r}")
         if self.pose_noise and self.actuation_noise == 0:
             raise ValueError("WorldConfig.pose_noise=True needs actuation_noise > 0: noisy pose readings "
                              "are the gap between commanded and actual (noisy) motion")
@@ -327,7 +331,7 @@ class ObjectNavWorld:
     def _observe(self) -> dict:
         cache = self._cache
         frame = cache.renderer.render(camera_to_world(self._true[0], self._true[1], self._true[2],
-                                                      self.config.camera_height))
+                                                      self.config.camera_height), rgb=self.config.rgb)
         depth = frame.depth
         if self._depth_noise is not None:
             depth = self._depth_noise(depth, self._rng_depth)
