@@ -29,6 +29,7 @@
 #            one, ABBA (collect_ab.txt).
 #   PHASE=13 one core at paper sizes with the policy on CUDA: direct and 1-worker process
 #            collectors against the plain loop (collect_vs_peer_paper_cuda.txt).
+#   PHASE=14 PHASE=13, then training B for TRAIN14_S seconds (worker 0 profiled with PROF14=1).
 #   PHASE=8  agent_scaling.py --peer (the collector's peer) on 1 and 16 processes, then
 #            PHASE=7's asynchronous training (metrics_async.csv, train_log.txt).
 #   PHASE=7  the pipe capacity, PHASE=6's traced scaling, asynchronous paper-preset training
@@ -94,7 +95,21 @@ traced_scaling() {  # collection scaling, asynchronous, each worker's start-up t
     --frames ${SCALING_FRAMES:-2400} --async 2>&1 | grep -vE "Warning|warn\(" > $OUT/startup_trace.txt
   grep -E "^k=" $OUT/startup_trace.txt | tee $OUT/collect_scaling_async.txt
 }
-if [ "${PHASE:-1}" = 13 ]; then
+if [ "${PHASE:-1}" = 14 ]; then
+  # PHASE=13's one-core comparison (COMPARE14_S seconds; 0: skip), then the asynchronous
+  # paper-preset training (NC workers x 2 worlds, DPB_B decisions a batch, minibatch MB_B) for
+  # TRAIN14_S seconds, worker 0 profiled when PROF14=1 (prof_B/worker0.prof).
+  : ${DPB_B:=120} ${MB_B:=64}
+  lscpu | grep -E "^(Model name|L3|CPU\(s\)|Thread)" | tee $OUT/lscpu.txt
+  [ "${COMPARE14_S:-130}" != 0 ] && timeout ${COMPARE14_S:-130} python $REPO/benchmarks/bench_collect.py --points 4096 --map-size 240 \
+    --split train --process --policy-device cuda --frames ${COMPARE_FRAMES:-1500} 2>&1 | grep -vE "Warning|warn\(" | tail -4 \
+    | tee $OUT/collect_vs_peer_paper_cuda.txt
+  rm -rf /tmp/train
+  prof=""; [ "${PROF14:-0}" = 1 ] && prof=$OUT/prof_B
+  NAVFUSION_PROFILE_WORKERS=$prof train ${TRAIN14_S:-300} collector.sync=false \
+    collector.decisions_per_batch=$DPB_B ppo.minibatch_size=$MB_B
+  mv $OUT/metrics.csv $OUT/metrics_B.csv 2>/dev/null
+elif [ "${PHASE:-1}" = 13 ]; then
   # One core at paper sizes with the policy on CUDA: the direct collector and a 1-worker
   # process collector against the plain agent loop (collect_vs_peer_paper_cuda.txt).
   lscpu | grep -E "^(Model name|L3)" | tee $OUT/lscpu.txt
