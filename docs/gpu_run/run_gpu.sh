@@ -29,6 +29,7 @@
 #            one, ABBA (collect_ab.txt).
 #   PHASE=13 one core at paper sizes with the policy on CUDA: direct and 1-worker process
 #            collectors against the plain loop (collect_vs_peer_paper_cuda.txt).
+#   PHASE=15 training B for TRAIN15_S seconds (no profiling), then PHASE=12 (AB15=0: skip).
 #   PHASE=14 PHASE=13, then training B for TRAIN14_S seconds (worker 0 profiled with PROF14=1).
 #   PHASE=8  agent_scaling.py --peer (the collector's peer) on 1 and 16 processes, then
 #            PHASE=7's asynchronous training (metrics_async.csv, train_log.txt).
@@ -95,7 +96,15 @@ traced_scaling() {  # collection scaling, asynchronous, each worker's start-up t
     --frames ${SCALING_FRAMES:-2400} --async 2>&1 | grep -vE "Warning|warn\(" > $OUT/startup_trace.txt
   grep -E "^k=" $OUT/startup_trace.txt | tee $OUT/collect_scaling_async.txt
 }
-if [ "${PHASE:-1}" = 14 ]; then
+if [ "${PHASE:-1}" = 15 ]; then
+  # Training B for TRAIN15_S seconds (no profiling), then PHASE=12's ABBA collection.
+  : ${DPB_B:=120} ${MB_B:=64}
+  lscpu | grep -E "^(Model name|L3|CPU\(s\)|Thread)" | tee $OUT/lscpu.txt
+  rm -rf /tmp/train
+  train ${TRAIN15_S:-330} collector.sync=false collector.decisions_per_batch=$DPB_B ppo.minibatch_size=$MB_B
+  mv $OUT/metrics.csv $OUT/metrics_B.csv 2>/dev/null
+  [ "${AB15:-1}" = 1 ] && (cd $REPO && PHASE=12 bash docs/gpu_run/run_gpu.sh)
+elif [ "${PHASE:-1}" = 14 ]; then
   # PHASE=13's one-core comparison (COMPARE14_S seconds; 0: skip), then the asynchronous
   # paper-preset training (NC workers x 2 worlds, DPB_B decisions a batch, minibatch MB_B) for
   # TRAIN14_S seconds, worker 0 profiled when PROF14=1 (prof_B/worker0.prof).
@@ -125,7 +134,9 @@ elif [ "${PHASE:-1}" = 12 ]; then
   for v in old new new old; do
     pp=/tmp/pylib; [ $v = old ] && pp=/tmp/pylib_old:/tmp/pylib
     echo -n "$v " | tee -a $OUT/collect_ab.txt
-    PYTHONPATH=$pp timeout ${COLLECT12_S:-100} python $REPO/benchmarks/bench_collect.py --scaling 16 --frames ${SCALING_FRAMES:-2000} \
+    script=$REPO/benchmarks/bench_collect.py  # the old wheel's own benchmark script when carried with it
+    [ $v = old ] && [ -f $REPO/.device/old/bench_collect.py ] && script=$REPO/.device/old/bench_collect.py
+    PYTHONPATH=$pp timeout ${COLLECT12_S:-100} python $script --scaling 16 --frames ${SCALING_FRAMES:-2000} \
       --async --policy-device cuda --points 4096 --map-size 240 --worlds 2 2>&1 | grep -E "^k=" | tee -a $OUT/collect_ab.txt
   done
 elif [ "${PHASE:-1}" = 11 ]; then
