@@ -90,8 +90,22 @@ def test_render(benchmark, renderer):
     world.close()
 
 
+@pytest.mark.benchmark(group="render")
+def test_render_raster_without_colour(benchmark):
+    """The rasteriser with rgb=False (training worlds: WorldConfig.rgb=False)."""
+    from navfusion.sim.render import make_renderer
+
+    world = _world("embree")
+    poses = itertools.cycle(_poses(world))
+    r = make_renderer("raster", world.house, Intrinsics.from_hfov(WIDTH, HEIGHT, 79.0), get_category_set("mp3d21"))
+    benchmark.pedantic(lambda: r.render(next(poses), rgb=False), rounds=600, iterations=1, warmup_rounds=20)
+    benchmark.extra_info["frames_per_s"] = 1.0 / benchmark.stats.stats.mean
+    world.close()
+
+
+@pytest.mark.parametrize("form", ["dense", "indexed"])
 @pytest.mark.benchmark(group="predictor")
-def test_noisy_predictor(benchmark):
+def test_noisy_predictor(benchmark, form):
     from navfusion.sim.predictor import NoisyPredictor
     from navfusion.sim.render import make_renderer
 
@@ -100,7 +114,8 @@ def test_noisy_predictor(benchmark):
     r = make_renderer("raster", world.house, Intrinsics.from_hfov(WIDTH, HEIGHT, 79.0), category_set)
     frames = itertools.cycle([r.render(p) for p in _poses(world)])
     predictor, rng = NoisyPredictor(category_set), np.random.default_rng(0)
-    benchmark.pedantic(lambda: predictor.predict(next(frames), rng), rounds=600, iterations=1, warmup_rounds=20)
+    predict = predictor.predict if form == "dense" else predictor.predict_indexed
+    benchmark.pedantic(lambda: predict(next(frames), rng), rounds=600, iterations=1, warmup_rounds=20)
     benchmark.extra_info["frames_per_s"] = 1.0 / benchmark.stats.stats.mean
     r.close()
     world.close()
