@@ -43,15 +43,17 @@ PYBIND11_MODULE(_render, m) {
         if (category.size() != n || cell.size() != n)
           throw std::invalid_argument("instance, category and cell must have one size");
         navfusion::FrameCombos c;
+        py::array_t<int64_t> combo(static_cast<py::ssize_t>(n));
+        int64_t* out = combo.mutable_data();
         bool ok;
         {
           py::gil_scoped_release release;
-          ok = navfusion::frame_combos(instance.data(), category.data(), cell.data(), n, cells, hi_id, c);
+          ok = navfusion::frame_combos(instance.data(), category.data(), cell.data(), n, cells, hi_id, out, c);
         }
         auto arr = [](const std::vector<int64_t>& v) {
           return py::array_t<int64_t>(static_cast<py::ssize_t>(v.size()), v.data());
         };
-        return py::make_tuple(ok, arr(c.combo), arr(c.ids), arr(c.cell), arr(c.category), arr(c.pixel));
+        return py::make_tuple(ok, combo, arr(c.ids), arr(c.cell), arr(c.category), arr(c.pixel));
       },
       py::arg("instance"), py::arg("category"), py::arg("cell"), py::arg("cells"), py::arg("hi_id"),
       "(categories consistent, combo per pixel, then per combo: instance id, cell, category, last pixel)");
