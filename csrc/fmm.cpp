@@ -223,4 +223,18 @@ void descent_path(const double* T, int h, int w, int64_t start, std::vector<int6
   }
 }
 
+bool path_cells_changed(const int64_t* path, int64_t L, int h, int w, const uint8_t* now, int64_t now_stride,
+                        int r0, int c0, const uint8_t* then) {
+  static constexpr int kAround[5][2] = {{0, 0}, {-1, 0}, {1, 0}, {0, -1}, {0, 1}};
+  for (int64_t k = 0; k < L; ++k) {
+    const int r = static_cast<int>(path[k] / w), c = static_cast<int>(path[k] % w);
+    for (const auto& d : kAround) {
+      const int rr = r + d[0], cc = c + d[1];
+      if (rr < 0 || rr >= h || cc < 0 || cc >= w) continue;
+      if (now[int64_t(rr + r0) * now_stride + cc + c0] != then[int64_t(rr) * w + cc]) return true;
+    }
+  }
+  return false;
+}
+
 }  // namespace navfusion

@@ -23,4 +23,10 @@ int64_t fmm_distance(const uint8_t* domain, const uint8_t* sources, int h, int w
 // lower. Appends the flat indices, start first, to `path` (empty if T[start] is not finite).
 void descent_path(const double* T, int h, int w, int64_t start, std::vector<int64_t>& path);
 
+// Whether a cell on the path or one of its 4-neighbours (inside the h x w crop) reads
+// differently in `now` (the full map, row stride now_stride, the crop at (r0, c0)) than in
+// `then` (the crop as planned, h x w). path: L flat crop indices in [0, h * w).
+bool path_cells_changed(const int64_t* path, int64_t L, int h, int w, const uint8_t* now, int64_t now_stride,
+                        int r0, int c0, const uint8_t* then);
+
 }  // namespace navfusion

@@ -47,4 +47,24 @@ PYBIND11_MODULE(_fmm, m) {
       },
       py::arg("dist"), py::arg("start"),
       "(L,) int64 flat indices of the steepest-descent path from `start` (empty if unreachable)");
+  m.def(
+      "path_cells_changed",
+      [](const py::array_t<int64_t, py::array::c_style>& path, const py::array_t<bool, py::array::c_style>& now,
+         int r0, int c0, const py::array_t<bool, py::array::c_style>& then) {
+        if (now.ndim() != 2 || then.ndim() != 2 || path.ndim() != 1)
+          throw std::invalid_argument("path must be 1D, now and then 2D");
+        const int h = static_cast<int>(then.shape(0)), w = static_cast<int>(then.shape(1));
+        if (r0 < 0 || c0 < 0 || r0 + h > now.shape(0) || c0 + w > now.shape(1))
+          throw std::invalid_argument("the crop (r0, c0, then.shape) must lie inside now");
+        const int64_t L = path.size(), n = int64_t(h) * w;
+        const int64_t* p = path.data();
+        for (int64_t k = 0; k < L; ++k)
+          if (p[k] < 0 || p[k] >= n) throw std::invalid_argument("path index outside the crop");
+        const auto* a = reinterpret_cast<const uint8_t*>(now.data());
+        const auto* b = reinterpret_cast<const uint8_t*>(then.data());
+        py::gil_scoped_release release;
+        return navfusion::path_cells_changed(p, L, h, w, a, now.shape(1), r0, c0, b);
+      },
+      py::arg("path"), py::arg("now"), py::arg("r0"), py::arg("c0"), py::arg("then"),
+      "Whether a path cell or a 4-neighbour of one (in the crop) differs between now[r0:, c0:] and then");
 }

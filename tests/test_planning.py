@@ -415,3 +415,24 @@ def test_bad_inputs_raise():
 def test_bad_config_raises(kwargs, match):
     with pytest.raises(ValueError, match=match):
         FMMPlanner(**kwargs)
+
+
+def test_path_changed_in_cpp_equals_the_numpy_reference():
+    from navfusion.planning import FMMPlanner, _Plan
+
+    rng = np.random.default_rng(4)
+    for trial in range(200):
+        R, C = rng.integers(5, 40, 2)
+        h, w = rng.integers(1, R + 1), rng.integers(1, C + 1)
+        r0, c0 = rng.integers(0, R - h + 1), rng.integers(0, C - w + 1)
+        then = rng.random((h, w)) < 0.8
+        now = rng.random((R, C)) < 0.8
+        now[r0:r0 + h, c0:c0 + w] = then
+        if trial % 2:  # a few changes, some next to the path only
+            k = rng.integers(0, h * w, 2)
+            now[r0 + k // w, c0 + k % w] ^= True
+        path = rng.choice(h * w, size=rng.integers(1, min(h * w, 12) + 1), replace=False).astype(np.int64)
+        plan = _Plan(int(r0), int(c0), np.zeros((h, w)), then.copy(), then, np.zeros((0, 2), np.int64),
+                     np.zeros((h, w), bool), False, 0, 0, 0)
+        want = FMMPlanner._path_changed_numpy(plan, now, path)
+        assert FMMPlanner(cell_size_m=0.05)._path_changed(plan, now, path) == want, trial
