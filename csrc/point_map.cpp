@@ -289,10 +289,13 @@ __attribute__((target("avx2"))) void kl_rows_avx2_t(const RowStore<float>& probs
   for (int l = 0; l < 8; ++l) mask_bits[l] = (tail == 0 || l < tail) ? -1 : 0;
   const __m256i tmask = _mm256_load_si256(reinterpret_cast<const __m256i*>(mask_bits));
   const __m256 neg_inf = _mm256_set1_ps(-std::numeric_limits<float>::infinity());
-  constexpr size_t kFar = 8, kNear = 4;
+  // 24 / 12 ahead, not 8 / 4: a point costs only ~100 cycles here, so 8 points ahead was less
+  // than one L3 latency when the memory is busy (NF_PROFILE, 6 alternations: KL 0.343 -> 0.311
+  // ms per refresh at the minimum; 48 / 24 is slower).
+  constexpr size_t kFar = 24, kNear = 12;
   // The neighbours' row addresses are computed once, kNear points ahead, when they are
   // requested, and kept in a ring (a missing link: the point's own row, masked out below).
-  constexpr size_t kRing = 8;
+  constexpr size_t kRing = 16;
   static_assert(kRing > kNear && (kRing & (kRing - 1)) == 0, "ring of a power of two");
   const int16_t* ring[kRing][PointMap::kOctants];
   auto rows_of = [&](size_t t) {
