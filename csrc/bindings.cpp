@@ -66,44 +66,35 @@ PYBIND11_MODULE(_fusion, m) {
              return self.integrate(pp, pr, n);
            })
       .def("integrate_depth",
-           [](PointMap& self, FloatArray depth, FloatArray probs, py::array_t<double, py::array::c_style> K,
-              py::array_t<double, py::array::c_style> T, int64_t num_samples, uint64_t seed) {
+           // probs: the (H, W, num_classes) image, or with `index` ((H, W) int64 rows) a
+           // (P, num_classes) table of rows (navfusion.probabilities.IndexedProbabilities).
+           [](PointMap& self, FloatArray depth, FloatArray probs, const py::object& index,
+              py::array_t<double, py::array::c_style> K, py::array_t<double, py::array::c_style> T,
+              int64_t num_samples, uint64_t seed) {
              if (depth.ndim() != 2) throw navfusion::InputError("depth must have shape (H, W)");
-             const int64_t H = depth.shape(0), W = depth.shape(1);
-             if (probs.ndim() != 3 || probs.shape(0) != H || probs.shape(1) != W ||
-                 probs.shape(2) != self.config().num_classes)
-               throw navfusion::InputError("probs_image must have shape (H, W, num_classes)");
+             const int64_t H = depth.shape(0), W = depth.shape(1), C = self.config().num_classes;
+             py::array_t<int64_t, py::array::c_style> rows_of;  // kept alive for the call
+             if (index.is_none()) {
+               if (probs.ndim() != 3 || probs.shape(0) != H || probs.shape(1) != W || probs.shape(2) != C)
+                 throw navfusion::InputError("probs_image must have shape (H, W, num_classes)");
+             } else {
+               rows_of = index.cast<py::array_t<int64_t, py::array::c_style>>();
+               if (probs.ndim() != 2 || probs.shape(1) != C)
+                 throw navfusion::InputError("the probability table must have shape (P, num_classes)");
+               if (rows_of.ndim() != 2 || rows_of.shape(0) != H || rows_of.shape(1) != W)
+                 throw navfusion::InputError("the probability index must have the depth's shape (H, W)");
+             }
              if (K.size() != 4) throw navfusion::InputError("intrinsics must be (fx, fy, cx, cy)");
              if (T.ndim() != 2 || T.shape(0) != 4 || T.shape(1) != 4)
                throw navfusion::InputError("pose must be a (4, 4) matrix");
              const float* d = depth.data();
              const float* p = probs.data();
+             const int64_t* i = index.is_none() ? nullptr : rows_of.data();
+             const int64_t table_rows = index.is_none() ? 0 : probs.shape(0);
              const double* k = K.data();
              const double* t = T.data();
              py::gil_scoped_release nogil;
-             return self.integrate_depth(d, p, H, W, k, t, num_samples, seed);
-           })
-      .def("integrate_depth_indexed",
-           [](PointMap& self, FloatArray depth, FloatArray table, py::array_t<int64_t, py::array::c_style> index,
-              py::array_t<double, py::array::c_style> K, py::array_t<double, py::array::c_style> T,
-              int64_t num_samples, uint64_t seed) {
-             if (depth.ndim() != 2) throw navfusion::InputError("depth must have shape (H, W)");
-             const int64_t H = depth.shape(0), W = depth.shape(1);
-             if (table.ndim() != 2 || table.shape(1) != self.config().num_classes)
-               throw navfusion::InputError("the probability table must have shape (P, num_classes)");
-             if (index.ndim() != 2 || index.shape(0) != H || index.shape(1) != W)
-               throw navfusion::InputError("the probability index must have the depth's shape (H, W)");
-             if (K.size() != 4) throw navfusion::InputError("intrinsics must be (fx, fy, cx, cy)");
-             if (T.ndim() != 2 || T.shape(0) != 4 || T.shape(1) != 4)
-               throw navfusion::InputError("pose must be a (4, 4) matrix");
-             const float* d = depth.data();
-             const float* p = table.data();
-             const int64_t* i = index.data();
-             const int64_t rows = table.shape(0);
-             const double* k = K.data();
-             const double* t = T.data();
-             py::gil_scoped_release nogil;
-             return self.integrate_depth(d, p, H, W, k, t, num_samples, seed, i, rows);
+             return self.integrate_depth(d, p, H, W, k, t, num_samples, seed, i, table_rows);
            })
       .def("insert_unmerged",
            [](PointMap& self, FloatArray points, FloatArray probs) {

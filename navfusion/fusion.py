@@ -183,12 +183,10 @@ class PointMap:
             seed = int(np.random.default_rng().integers(0, 2**63))
         elif not 0 <= int(seed) < 2**64:
             raise ValueError(f"seed must be in [0, 2^64), got {seed}")
-        if indexed:
-            s = self._core.integrate_depth_indexed(depth, probs_image.table, np.ascontiguousarray(probs_image.index),
-                                                   np.ascontiguousarray(K), pose, int(num_samples), int(seed))
-        else:
-            s = self._core.integrate_depth(depth, probs_image, np.ascontiguousarray(K), pose,
-                                           int(num_samples), int(seed))
+        probs, index = ((probs_image.table, np.ascontiguousarray(probs_image.index)) if indexed
+                        else (probs_image, None))
+        s = self._core.integrate_depth(depth, probs, index, np.ascontiguousarray(K), pose,
+                                       int(num_samples), int(seed))
         return IntegrateStats(int(s.inserted), int(s.fused))
 
     def clear(self) -> None:
