@@ -415,16 +415,14 @@ class SemanticMap2D:
     # ---------------------------------------------------------------- helpers
     def _check_frame(self, depth, semantic, camera_to_world, agent_pose):
         """The checked frame of `update`: the used pixels' depth (h, w) float32, the semantic
-        image (H, W, M + 1) or None, T (4, 4) float64, the pose (3,) float64, the geometry."""
+        image (H, W, M + 1), an IndexedProbabilities or None, T (4, 4) float64, the pose (3,)
+        float64, the geometry."""
         cfg = self.config
         depth = _check_image(depth, "depth", 2)
         H, W = depth.shape
-        if isinstance(semantic, IndexedProbabilities):
-            if semantic.shape != (H, W, cfg.num_categories + 1):
-                raise ValueError(f"semantic must have shape {(H, W, cfg.num_categories + 1)} "
-                                 f"(H, W, M + 1), got {semantic.shape}")
-        elif semantic is not None:
-            semantic = _check_image(semantic, "semantic", 3)
+        if semantic is not None:
+            if not isinstance(semantic, IndexedProbabilities):  # (its table is float32 by construction)
+                semantic = _check_image(semantic, "semantic", 3)
             if semantic.shape != (H, W, cfg.num_categories + 1):
                 raise ValueError(f"semantic must have shape {(H, W, cfg.num_categories + 1)} "
                                  f"(H, W, M + 1), got {semantic.shape}")
