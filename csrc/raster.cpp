@@ -32,7 +32,8 @@ TriangleRasterizer::TriangleRasterizer(const float* vertices, int64_t num_vertic
   code_.resize(num_vertices);
 }
 
-void TriangleRasterizer::visible_faces(const double* T, const PinholeCamera& cam, int32_t* prim) {
+void TriangleRasterizer::visible_faces(const double* T, const PinholeCamera& cam, int32_t* prim, bool reference) {
+  reference_ = reference;
   const int W = cam.width, H = cam.height;
   std::fill(prim, prim + int64_t(W) * H, -1);
   inv_z_.assign(int64_t(W) * H, 0.0);
@@ -77,7 +78,7 @@ void TriangleRasterizer::visible_faces(const double* T, const PinholeCamera& cam
     const int32_t* idx = &faces_[3 * f];
     if (code_[idx[0]] & code_[idx[1]] & code_[idx[2]]) continue;  // wholly outside one plane
     const double z = std::min({cam_[3 * idx[0] + 2], cam_[3 * idx[1] + 2], cam_[3 * idx[2] + 2]});
-    const int b = z <= 0.0 ? 0 : static_cast<int>(std::min(z * 16.0, double(kBuckets - 1)));
+    const int b = reference || z <= 0.0 ? 0 : static_cast<int>(std::min(z * 16.0, double(kBuckets - 1)));
     order_.push_back(f);
     bucket_of_.push_back(static_cast<uint16_t>(b));
     ++bucket_start_[b + 1];
@@ -177,7 +178,7 @@ void TriangleRasterizer::rasterize(int f, const Edge* edges, int n, double umin,
   const int c1 = static_cast<int>(std::floor(std::min(umax, W - 1.0)));
   const int r0 = static_cast<int>(std::ceil(std::max(vmin, 0.0)));
   const int r1 = static_cast<int>(std::floor(std::min(vmax, H - 1.0)));
-  if (c0 > c1 || r0 > r1 || occluded(c0, c1, r0, r1, plane, W, H)) return;
+  if (c0 > c1 || r0 > r1 || (!reference_ && occluded(c0, c1, r0, r1, plane, W, H))) return;
   // Per edge the inside value s * orient(...) at pixel (u, r) is slope * u + alpha * r + beta:
   // linear along a row, so each edge bounds the row's span analytically.
   double inv_slope[4], alpha[4], beta[4];

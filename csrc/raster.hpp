@@ -11,8 +11,10 @@
 // included). The edge function of a shared edge is always evaluated from its lower vertex index
 // to its higher one and negated for the other triangle, so two triangles that share an edge
 // never both miss a pixel centre on it (no cracks). Among covering triangles the one with the
-// largest 1/z at the pixel centre, from the exact triangle plane, wins. Triangles crossing the
-// near plane z = kNearZ are clipped first.
+// largest 1/z at the pixel centre, from the exact triangle plane, wins (ties: the lowest
+// index). Triangles crossing the near plane z = kNearZ are clipped first. Speed: triangles are
+// drawn nearest first and skipped when 8x8-pixel occlusion tiles prove they win no pixel, which
+// leaves the answer unchanged.
 #pragma once
 
 #include <cstdint>
@@ -60,7 +62,9 @@ class TriangleRasterizer {
 
   // The visible triangle of every pixel centre (-1 where none) for a camera with row-major
   // 4x4 camera-to-world `pose`. prim: H*W. Not thread-safe (uses scratch buffers).
-  void visible_faces(const double* pose, const PinholeCamera& cam, int32_t* prim);
+  // reference: draw every triangle in index order without the occlusion tiles (the plain
+  // z-buffer the fast path must equal; for tests).
+  void visible_faces(const double* pose, const PinholeCamera& cam, int32_t* prim, bool reference = false);
 
   // visible_faces, then per pixel: planar depth from the hit triangle's plane (0 outside
   // [min_depth, max_depth] or without a hit), |cos| of the incidence angle, the checker-toned
@@ -80,6 +84,7 @@ class TriangleRasterizer {
   // the plane can reach there: then the triangle would win no pixel and is skipped, which
   // leaves the result exactly as it was (the order of the triangles is unchanged).
   bool occluded(int c0, int c1, int r0, int r1, const double plane[3], int W, int H);
+  bool reference_ = false;  // set for one visible_faces call
   void clip_and_rasterize(int f, const int32_t* idx, const double plane[3],
                           const PinholeCamera& cam, int32_t* prim);
 

@@ -124,16 +124,17 @@ PYBIND11_MODULE(_render, m) {
            "Render one frame: (prim, depth, cos_incidence, rgb or None, category, instance) arrays.")
       .def("visible_faces",
            [](Renderer& r, const Array<double>& pose, int width, int height, double fx, double fy,
-              double cx, double cy) {
+              double cx, double cy, bool reference) {
              if (pose.size() != 16) throw std::invalid_argument("pose must be (4, 4)");
              py::array_t<int32_t> prim({py::ssize_t(height), py::ssize_t(width)});
              int32_t* out = prim.mutable_data();
              {
                py::gil_scoped_release release;
-               r.raster.visible_faces(pose.data(), PinholeCamera{width, height, fx, fy, cx, cy}, out);
+               r.raster.visible_faces(pose.data(), PinholeCamera{width, height, fx, fy, cx, cy}, out, reference);
              }
              return prim;
            },
            py::arg("pose"), py::arg("width"), py::arg("height"), py::arg("fx"), py::arg("fy"),
-           py::arg("cx"), py::arg("cy"), "(H, W) int32 id of the visible triangle per pixel, -1 for none.");
+           py::arg("cx"), py::arg("cy"), py::arg("reference") = false,
+           "(H, W) int32 id of the visible triangle per pixel, -1 for none (reference: index order, no occlusion tiles).");
 }

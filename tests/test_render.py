@@ -373,3 +373,24 @@ def test_rgb_false_leaves_everything_else_unchanged(furnished, name):
         assert a.rgb.shape == (60, 80, 3) and b.rgb is None
         for field in ("depth", "category", "instance", "cos_incidence"):
             np.testing.assert_array_equal(getattr(a, field), getattr(b, field))
+
+
+def test_raster_occlusion_tiles_change_no_pixel():
+    # The fast path (nearest first, hidden triangles skipped) against the plain z-buffer in
+    # index order, on views of a generated, furnished house: the same triangle at every pixel.
+    from navfusion.sim.houses import generate_house
+
+    house = generate_house(3)
+    intr = Intrinsics.from_hfov(160, 120, 79.0)
+    raster = make_renderer("raster", house, intr, CATEGORIES)
+    rng = np.random.default_rng(0)
+    lo, hi = house.mesh.bounds[0], house.mesh.bounds[1]
+    drawn = 0
+    for _ in range(60):
+        x, y = rng.uniform(lo[0], hi[0]), rng.uniform(lo[1], hi[1])
+        T = np.ascontiguousarray(camera_to_world(x, y, rng.uniform(-math.pi, math.pi), 0.88, rng.uniform(-0.3, 0.3)))
+        fast = raster._raster.visible_faces(T, *raster._camera)
+        plain = raster._raster.visible_faces(T, *raster._camera, reference=True)
+        np.testing.assert_array_equal(fast, plain)
+        drawn += np.count_nonzero(fast >= 0)
+    assert drawn > 60 * 160 * 120 * 0.5  # the views do see the house
