@@ -37,26 +37,23 @@ MapUpdateResult update_map(const MapFrame& f, const MapParams& p, MapArrays& m) 
   const double* T = f.T;
   MapUpdateResult out;
 
-  // Semantic values first, so that bad input changes nothing: the background of every used
-  // pixel (`semantic[::k, ::k][..., M].min() >= 0`).
+  // Semantic values first, so that bad input changes nothing: the index of every used pixel
+  // (indexed semantics) and its background (`semantic[::k, ::k][..., M].min() >= 0`).
   auto sem = [&f, M](int r, int c) {
     if (f.sem_index) return f.semantic + f.sem_index[r * f.index_stride_row + c * f.index_stride_col] * (M + 1);
     return f.semantic + r * f.sem_stride_row + c * f.sem_stride_col;
   };
-  if (f.sem_index) {
-    for (int r = 0; r < h; ++r)
-      for (int c = 0; c < w; ++c) {
-        const int64_t row = f.sem_index[r * f.index_stride_row + c * f.index_stride_col];
-        if (row < 0 || row >= f.sem_rows)
-          throw std::invalid_argument("semantic index " + std::to_string(row) + " is outside the table's [0, " +
-                                      std::to_string(f.sem_rows) + ") rows");
-      }
-  }
   if (f.semantic) {
     float lowest = std::numeric_limits<float>::infinity();
     bool nan = false;
     for (int r = 0; r < h; ++r)
       for (int c = 0; c < w; ++c) {
+        if (f.sem_index) {
+          const int64_t row = f.sem_index[r * f.index_stride_row + c * f.index_stride_col];
+          if (row < 0 || row >= f.sem_rows)
+            throw std::invalid_argument("semantic index " + std::to_string(row) + " is outside the table's [0, " +
+                                        std::to_string(f.sem_rows) + ") rows");
+        }
         const float b = sem(r, c)[M * f.sem_stride_ch];
         nan |= std::isnan(b);
         lowest = std::min(lowest, b);

@@ -106,18 +106,22 @@ PYBIND11_MODULE(_render, m) {
              const py::ssize_t H = height, W = width;
              py::array_t<int32_t> prim({H, W});
              py::array_t<float> depth({H, W}), cosine({H, W});
-             py::array_t<uint8_t> rgb(with_rgb ? std::vector<py::ssize_t>{H, W, 3} : std::vector<py::ssize_t>{0});
+             py::object rgb = py::none();  // no colour image unless asked for
+             uint8_t* colour = nullptr;
+             if (with_rgb) {
+               py::array_t<uint8_t> image({H, W, py::ssize_t(3)});
+               colour = image.mutable_data();
+               rgb = image;
+             }
              py::array_t<int16_t> category({H, W});
              py::array_t<int32_t> instance({H, W});
              navfusion::FrameBuffers out{prim.mutable_data(), depth.mutable_data(), cosine.mutable_data(),
-                                         with_rgb ? rgb.mutable_data() : nullptr, category.mutable_data(),
-                                         instance.mutable_data()};
+                                         colour, category.mutable_data(), instance.mutable_data()};
              {
                py::gil_scoped_release release;
                r.raster.render(pose.data(), cam, r.shading, min_depth, max_depth, out);
              }
-             return py::make_tuple(prim, depth, cosine, with_rgb ? py::object(rgb) : py::object(py::none()),
-                                   category, instance);
+             return py::make_tuple(prim, depth, cosine, rgb, category, instance);
            },
            py::arg("pose"), py::arg("width"), py::arg("height"), py::arg("fx"), py::arg("fy"),
            py::arg("cx"), py::arg("cy"), py::arg("min_depth"), py::arg("max_depth"), py::arg("with_rgb") = true,

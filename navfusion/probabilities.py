@@ -53,5 +53,7 @@ class IndexedProbabilities:
         return np.take(self.table, self.index.ravel(), axis=0).reshape(self.shape)
 
     def __array__(self, dtype=None, copy=None):
+        if copy is False:  # numpy 2: the image is always a new array
+            raise ValueError("IndexedProbabilities has no array to view; the image is always a copy")
         out = self.dense()
         return out if dtype is None else out.astype(dtype, copy=False)

@@ -118,6 +118,8 @@ def test_bad_tables_and_shapes_raise():
         IndexedProbabilities(table, index.astype(np.int32))
     with pytest.raises(TypeError):
         IndexedProbabilities(table.tolist(), index)
+    with pytest.raises(ValueError, match="copy"):  # numpy 2: no view without a copy
+        np.array(IndexedProbabilities(table, index), copy=False)
     smap = SemanticMap2D(MapConfig(num_categories=M))
     from navfusion.camera import camera_to_world
 
