@@ -493,14 +493,13 @@ class FMMPlanner:
         (Checking only the next 2 m of the path halves the replans but, measured in the
         planning benchmark's loop over 3 x 2500 steps, lowers SPL by ~15 %: blocked far
         segments are then found too late.)"""
-        from navfusion import _fmm  # one C++ pass (`_path_changed_numpy` is the reference)
+        from navfusion import _fmm  # one C++ pass; `_path_changed_numpy` is the tests' reference
 
-        if trav.flags.c_contiguous and path.dtype == np.int64:
-            return bool(_fmm.path_cells_changed(path, trav, plan.r0, plan.c0, plan.traversable))
-        return self._path_changed_numpy(plan, trav, path)
+        return bool(_fmm.path_cells_changed(path, trav, plan.r0, plan.c0, plan.traversable))
 
     @staticmethod
     def _path_changed_numpy(plan: _Plan, trav, path) -> bool:
+        """`_path_changed` in numpy (the reference `tests/test_planning.py` compares it with)."""
         h, w = plan.shape
         rr = (path // w)[:, None] + np.array([0, -1, 1, 0, 0])
         cc = (path % w)[:, None] + np.array([0, 0, 0, -1, 1])
