@@ -1,6 +1,7 @@
-# The paper's observation sizes (4096 points, the full 240x240 map) with 8 worlds per
-# collector; for a GPU machine with many cores (collector=process).
-num_worlds: 8
+# The paper's observation sizes (4096 points, the full 240x240 map) with 2 worlds per
+# collector; for a GPU machine with many cores (collector=process). 2 worlds a worker collected
+# faster than 4 on 16 workers there (benchmarks/README.md, "Collection", 2026-12-12 23:58).
+num_worlds: 2
 map_size: 240
 map_dtype: uint8     # the policy map as round(255 * value); float32: the values
 seed: ${seed}

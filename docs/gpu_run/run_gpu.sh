@@ -29,6 +29,7 @@
 #            one, ABBA (collect_ab.txt).
 #   PHASE=13 one core at paper sizes with the policy on CUDA: direct and 1-worker process
 #            collectors against the plain loop (collect_vs_peer_paper_cuda.txt).
+#   PHASE=16 training B for TRAIN16_S seconds, then the learned agent on the 200 val episodes.
 #   PHASE=15 training B for TRAIN15_S seconds (no profiling), then PHASE=12 (AB15=0: skip).
 #   PHASE=14 PHASE=13, then training B for TRAIN14_S seconds (worker 0 profiled with PROF14=1).
 #   PHASE=8  agent_scaling.py --peer (the collector's peer) on 1 and 16 processes, then
@@ -96,7 +97,21 @@ traced_scaling() {  # collection scaling, asynchronous, each worker's start-up t
     --frames ${SCALING_FRAMES:-2400} --async 2>&1 | grep -vE "Warning|warn\(" > $OUT/startup_trace.txt
   grep -E "^k=" $OUT/startup_trace.txt | tee $OUT/collect_scaling_async.txt
 }
-if [ "${PHASE:-1}" = 15 ]; then
+if [ "${PHASE:-1}" = 16 ]; then
+  # Training B for TRAIN16_S seconds from scratch (no profiling), its checkpoint into $OUT, then
+  # the learned agent on the 200 val episodes of the results table (eval_summary.md,
+  # eval_summary.json, eval_episodes.jsonl). The baseline's row on those episodes is
+  # fixed3d_summary.md (identical here and on the development VM).
+  : ${DPB_B:=120} ${MB_B:=64}
+  lscpu | grep -E "^(Model name|L3|CPU\(s\)|Thread)" | tee $OUT/lscpu.txt
+  rm -rf /tmp/train /tmp/eval_learned
+  train ${TRAIN16_S:-200} collector.sync=false collector.decisions_per_batch=$DPB_B ppo.minibatch_size=$MB_B
+  mv $OUT/metrics.csv $OUT/metrics_B.csv 2>/dev/null
+  cp /tmp/train/checkpoint.pt $OUT/ 2>/dev/null
+  timeout ${EVAL_S:-150} python -m navfusion.evaluation.run agent=learned checkpoint=/tmp/train/checkpoint.pt episodes=200 \
+    sim.episodes_per_house=10 workers=16 progress=false out=/tmp/eval_learned 2>&1 | grep -E "^\| \*\*all|steps in|Error"
+  for f in summary.md summary.json episodes.jsonl; do cp /tmp/eval_learned/$f $OUT/eval_$f 2>/dev/null; done
+elif [ "${PHASE:-1}" = 15 ]; then
   # Training B for TRAIN15_S seconds (no profiling), then PHASE=12's ABBA collection.
   : ${DPB_B:=120} ${MB_B:=64}
   lscpu | grep -E "^(Model name|L3|CPU\(s\)|Thread)" | tee $OUT/lscpu.txt
