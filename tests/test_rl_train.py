@@ -18,7 +18,7 @@ warnings.filterwarnings("ignore", category=DeprecationWarning)
 from hydra import compose, initialize_config_dir  # noqa: E402
 
 from navfusion._conf import conf_dir  # noqa: E402
-from navfusion.rl.checkpoint import load_checkpoint, save_checkpoint  # noqa: E402
+from navfusion.rl.checkpoint import export_policy, load_checkpoint, main as export_main, save_checkpoint  # noqa: E402
 from navfusion.rl.env import HEADS, make_env, run_episodes  # noqa: E402
 from navfusion.rl.learned import make_learned_agent  # noqa: E402
 from navfusion.rl.networks import ModelConfig, make_heads, make_policy, value_layer  # noqa: E402
@@ -117,6 +117,29 @@ def test_corrupt_checkpoints_raise_clear_errors(trained, tmp_path):
         load_checkpoint(tmp_path / "missing.pt")
     with pytest.raises(ValueError, match="not a readable"):
         train(compose_cfg(f"resume={truncated}", f"output_dir={tmp_path / 'r'}"))
+
+
+def test_exported_policy_evaluates_like_the_checkpoint_and_cannot_resume(trained, tmp_path, capsys):
+    out, _ = trained
+    full = load_checkpoint(out / "checkpoint.pt")
+    small = export_policy(out / "checkpoint.pt", tmp_path / "policy.pt")
+    assert small.stat().st_size < 0.6 * (out / "checkpoint.pt").stat().st_size  # no Adam moments
+    state = load_checkpoint(small, resumable=False)
+    assert "optimizer" not in state and "rng" not in state
+    assert state["config"] == full["config"] and state["frames"] == full["frames"]
+    assert all(torch.equal(v, full["model"][k]) for k, v in state["model"].items())
+    a, b = make_learned_agent(out / "checkpoint.pt"), make_learned_agent(small)
+    assert all(torch.equal(v, b.heads.state_dict()[k]) for k, v in a.heads.state_dict().items())
+    with pytest.raises(ValueError, match="policies only.*not resumed"):
+        load_checkpoint(small)
+    with pytest.raises(ValueError, match="not resumed"):
+        train(compose_cfg(f"resume={small}", f"output_dir={tmp_path / 'r'}"))
+    assert not (tmp_path / "r" / "checkpoint.pt").exists()
+    export_main([str(small), str(tmp_path / "again.pt")])  # the shell form; an exported file re-exports
+    assert "wrote" in capsys.readouterr().out
+    assert load_checkpoint(tmp_path / "again.pt", resumable=False)["iteration"] == full["iteration"]
+    with pytest.raises(FileNotFoundError):
+        export_policy(tmp_path / "missing.pt", tmp_path / "x.pt")
 
 
 def test_resume_needs_the_same_config(trained, tmp_path):

@@ -14,6 +14,11 @@ pickled code) holding a dict:
 
 Files are written to a temporary name and renamed, so a run killed while saving leaves the
 previous checkpoint intact.
+
+`export_policy(checkpoint, out)` writes the policies alone (format "navfusion-policy-1": the
+same dict without the optimiser and RNG states, about a third of the size): enough for
+`navfusion-eval agent=learned checkpoint=...`, not for `resume=`. From the shell:
+`python -m navfusion.rl.checkpoint CHECKPOINT OUT`.
 """
 from __future__ import annotations
 
@@ -26,7 +31,9 @@ import numpy as np
 import torch
 
 FORMAT = "navfusion-ppo-1"
+POLICY_FORMAT = "navfusion-policy-1"
 REQUIRED = ("format", "model", "optimizer", "config", "iteration", "frames", "decisions", "episodes", "rng")
+POLICY_REQUIRED = ("format", "model", "config", "iteration", "frames", "decisions", "episodes")
 
 
 def rng_state() -> dict:
@@ -57,6 +64,10 @@ def save_checkpoint(path: str | os.PathLike, *, model: torch.nn.Module, optimize
              "config": config, "iteration": int(iteration), "frames": int(frames), "decisions": int(decisions),
              "episodes": int(episodes), "rng": rng_state(),
              "metrics": {k: float(v) for k, v in (metrics or {}).items()}}
+    return _write(state, path)
+
+
+def _write(state: dict, path: Path) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
     torch.save(state, tmp)
@@ -64,9 +75,21 @@ def save_checkpoint(path: str | os.PathLike, *, model: torch.nn.Module, optimize
     return path
 
 
-def load_checkpoint(path: str | os.PathLike, map_location: str | torch.device = "cpu") -> dict:
-    """Read a checkpoint written by `save_checkpoint`. A missing file raises
-    FileNotFoundError; a truncated, corrupt or foreign file raises ValueError naming it."""
+def export_policy(checkpoint: str | os.PathLike, out: str | os.PathLike) -> Path:
+    """Write the policies of a training checkpoint (or of an exported file) to `out`: the model
+    weights, the config and the counters, without the optimiser and RNG states."""
+    state = load_checkpoint(checkpoint, resumable=False)
+    keep = {k: state[k] for k in POLICY_REQUIRED if k != "format"}
+    keep["metrics"] = dict(state.get("metrics") or {})
+    return _write({"format": POLICY_FORMAT, **keep}, Path(out))
+
+
+def load_checkpoint(path: str | os.PathLike, map_location: str | torch.device = "cpu",
+                    resumable: bool = True) -> dict:
+    """Read a checkpoint written by `save_checkpoint` (or, with resumable=False, also the
+    policies-only file of `export_policy`). A missing file raises FileNotFoundError; a
+    truncated, corrupt or foreign file raises ValueError naming it, as does a policies-only
+    file where resumable=True."""
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"no checkpoint at {path}")
@@ -85,12 +108,33 @@ def load_checkpoint(path: str | os.PathLike, map_location: str | torch.device = 
     except Exception as e:  # any failure to parse means the file is unreadable
         raise ValueError(f"{path}: not a readable navfusion checkpoint ({type(e).__name__}: "
                          f"{str(e).splitlines()[0] if str(e) else ''})") from None
-    if not isinstance(state, dict) or state.get("format") != FORMAT:
-        found = state.get("format") if isinstance(state, dict) else type(state).__name__
+    found = state.get("format") if isinstance(state, dict) else type(state).__name__
+    if found == POLICY_FORMAT and resumable:
+        raise ValueError(f"{path}: holds the policies only (format {POLICY_FORMAT!r}, written by export_policy): "
+                         f"it can be evaluated, not resumed; resume from the training checkpoint")
+    if found not in (FORMAT, POLICY_FORMAT):
         raise ValueError(f"{path}: not a navfusion checkpoint (format {found!r}, expected {FORMAT!r})")
-    missing = [k for k in REQUIRED if k not in state]
+    missing = [k for k in (REQUIRED if found == FORMAT else POLICY_REQUIRED) if k not in state]
     if missing:
         raise ValueError(f"{path}: checkpoint lacks {missing}")
     if not isinstance(state["config"], dict):
         raise ValueError(f"{path}: checkpoint config is a {type(state['config']).__name__}, expected a dict")
     return state
+
+
+def main(argv: list[str] | None = None) -> None:
+    """`python -m navfusion.rl.checkpoint CHECKPOINT OUT`: export_policy from the shell."""
+    import argparse
+    parser = argparse.ArgumentParser(prog="python -m navfusion.rl.checkpoint",
+                                     description="Write the policies of a navfusion-train checkpoint alone "
+                                                 "(no optimiser state): for evaluation, not for resume.")
+    parser.add_argument("checkpoint")
+    parser.add_argument("out")
+    args = parser.parse_args(argv)
+    out = export_policy(args.checkpoint, args.out)
+    state = load_checkpoint(out, resumable=False)
+    print(f"wrote {out} ({out.stat().st_size / 1e6:.1f} MB): iteration {state['iteration']}, {state['frames']} frames")
+
+
+if __name__ == "__main__":
+    main()

@@ -110,7 +110,7 @@ def make_learned_agent(checkpoint_path: str | os.PathLike, seed: int = 0, device
             raise ValueError(f"torch_threads must be a positive int or None, got {torch_threads!r}")
         torch.set_num_threads(torch_threads)
     path = Path(checkpoint_path)
-    state = load_checkpoint(path, map_location="cpu")
+    state = load_checkpoint(path, map_location="cpu", resumable=False)
     cfg = state["config"]
     try:
         env_cfg, model_cfg = dict(cfg["env"]), dict(cfg["model"])
