@@ -206,6 +206,8 @@ void kl_rows(const RowStore<float>& probs, const RowStore<int16_t>& qlogp, const
   }
 }
 
+constexpr uint8_t kProbsChangedFlag = 1;  // = kProbsChanged below (bit 0 of flags_)
+
 #if defined(__x86_64__) && defined(__GNUC__)
 #define NF_HAVE_AVX2_KL 1
 // kl_rows for AVX2 machines, chosen at run time (the wheel's baseline is SSE2): the 8
@@ -368,45 +370,89 @@ bool check_rows(const float* probs, int64_t n, int M, float vmax, float* inv_sum
 // operations in the same order as the portable code (lane_sum's 8 lanes and its reduction
 // tree), so bit for bit the same values; the tail lanes are masked (zeros in, nothing out).
 // Returns whether any bit of s changed. NCH = ceil(M / 8) at compile time, or 0 for any M.
-template <int NCH>
-__attribute__((target("avx2"))) bool fuse_row_avx2_t(float* s, const float* in, float inv, int M) {
-  const int nch = NCH > 0 ? NCH : (M + 7) / 8, tail = M % 8;
+// The tail mask of a row of M floats (all lanes of the last chunk where M % 8 == 0).
+__attribute__((target("avx2"))) inline __m256i row_tail_mask(int M) {
+  const int tail = M % 8;
   alignas(32) int32_t mask_bits[8];
   for (int l = 0; l < 8; ++l) mask_bits[l] = (tail == 0 || l < tail) ? -1 : 0;
-  const __m256i tmask = _mm256_load_si256(reinterpret_cast<const __m256i*>(mask_bits));
+  return _mm256_load_si256(reinterpret_cast<const __m256i*>(mask_bits));
+}
+
+// fuse_row_avx2_t's work with the tail mask given (NCH > 0).
+template <int NCH>
+__attribute__((target("avx2"), always_inline)) inline bool fuse_row_avx2_m(float* s, const float* in, float inv,
+                                                                         __m256i tmask) {
   const __m256 vinv = _mm256_set1_ps(inv);
-  constexpr int kMaxStatic = 4;
-  __m256 f[NCH > 0 ? NCH : kMaxStatic];
-  if (NCH > 0) {
-    __m256 acc = _mm256_setzero_ps();
+  __m256 f[NCH];
+  __m256 acc = _mm256_setzero_ps();
 #pragma GCC unroll 4
-    for (int c = 0; c < nch; ++c) {
-      const bool last = c == nch - 1;
-      const __m256 sv = last ? _mm256_maskload_ps(s + 8 * c, tmask) : _mm256_loadu_ps(s + 8 * c);
-      const __m256 pv = _mm256_mul_ps(last ? _mm256_maskload_ps(in + 8 * c, tmask) : _mm256_loadu_ps(in + 8 * c), vinv);
-      f[c] = _mm256_max_ps(sv, pv);  // sv > pv ? sv : pv, as the portable code
-      acc = _mm256_add_ps(acc, f[c]);
-    }
-    __m128 b = _mm_add_ps(_mm256_castps256_ps128(acc), _mm256_extractf128_ps(acc, 1));  // a0+a4, a1+a5, ...
-    b = _mm_hadd_ps(b, b);                                                                // (a0+a4)+(a1+a5), ...
-    const float sum = _mm_cvtss_f32(_mm_add_ss(b, _mm_shuffle_ps(b, b, 1)));
-    const __m256 vn = _mm256_set1_ps(1.0f / sum);
-    __m256i diff = _mm256_setzero_si256();
-#pragma GCC unroll 4
-    for (int c = 0; c < nch; ++c) {
-      const bool last = c == nch - 1;
-      const __m256 v = _mm256_mul_ps(f[c], vn);
-      const __m256 old = last ? _mm256_maskload_ps(s + 8 * c, tmask) : _mm256_loadu_ps(s + 8 * c);
-      diff = _mm256_or_si256(diff, _mm256_xor_si256(_mm256_castps_si256(v), _mm256_castps_si256(old)));
-      if (last) {
-        _mm256_maskstore_ps(s + 8 * c, tmask, v);
-      } else {
-        _mm256_storeu_ps(s + 8 * c, v);
-      }
-    }
-    return !_mm256_testz_si256(diff, diff);
+  for (int c = 0; c < NCH; ++c) {
+    const bool last = c == NCH - 1;
+    const __m256 sv = last ? _mm256_maskload_ps(s + 8 * c, tmask) : _mm256_loadu_ps(s + 8 * c);
+    const __m256 pv = _mm256_mul_ps(last ? _mm256_maskload_ps(in + 8 * c, tmask) : _mm256_loadu_ps(in + 8 * c), vinv);
+    f[c] = _mm256_max_ps(sv, pv);  // sv > pv ? sv : pv, as the portable code
+    acc = _mm256_add_ps(acc, f[c]);
   }
+  __m128 b = _mm_add_ps(_mm256_castps256_ps128(acc), _mm256_extractf128_ps(acc, 1));  // a0+a4, a1+a5, ...
+  b = _mm_hadd_ps(b, b);                                                                // (a0+a4)+(a1+a5), ...
+  const float sum = _mm_cvtss_f32(_mm_add_ss(b, _mm_shuffle_ps(b, b, 1)));
+  const __m256 vn = _mm256_set1_ps(1.0f / sum);
+  __m256i diff = _mm256_setzero_si256();
+#pragma GCC unroll 4
+  for (int c = 0; c < NCH; ++c) {
+    const bool last = c == NCH - 1;
+    const __m256 v = _mm256_mul_ps(f[c], vn);
+    const __m256 old = last ? _mm256_maskload_ps(s + 8 * c, tmask) : _mm256_loadu_ps(s + 8 * c);
+    diff = _mm256_or_si256(diff, _mm256_xor_si256(_mm256_castps_si256(v), _mm256_castps_si256(old)));
+    if (last) {
+      _mm256_maskstore_ps(s + 8 * c, tmask, v);
+    } else {
+      _mm256_storeu_ps(s + 8 * c, v);
+    }
+  }
+  return !_mm256_testz_si256(diff, diff);
+}
+
+// Paper eq. 1 for one row: s = normalise(max(s, in * inv)) per class, with the same float
+// operations in the same order as the portable code (lane_sum's 8 lanes and its reduction
+// tree), so bit for bit the same values; the tail lanes are masked (zeros in, nothing out).
+// Returns whether any bit of s changed. NCH = ceil(M / 8) at compile time, or 0 for any M.
+template <int NCH>
+__attribute__((target("avx2"))) bool fuse_row_avx2_t(float* s, const float* in, float inv, int M) {
+  constexpr int kN = NCH > 0 ? NCH : 1;
+  if (NCH > 0) return fuse_row_avx2_m<kN>(s, in, inv, row_tail_mask(M));
   return fuse_row(s, in, inv, M);  // any M: the portable code
+}
+
+// integrate()'s phase 3 (fusions and appends in row order) for AVX2 machines, NCH = ceil(M / 8)
+// > 0 at compile time: the loop of PointMap::integrate with the row fusion inlined and its tail
+// mask made once per call (through fuse_row_avx2 it was a call, a dispatch on M and a mask per
+// row). The same fusions, flags and dirty list. append(r) appends row r and returns its index.
+template <int NCH, class Append>
+__attribute__((target("avx2"))) size_t fuse_append_rows_avx2_t(RowStore<float>& probs, RowStore<uint8_t>& flags,
+                                                               const int32_t* target, int32_t first_new,
+                                                               const float* in_rows, const float* inv_sum, int64_t n,
+                                                               int M, int64_t ahead, int32_t* dp, size_t nd,
+                                                               Append&& append) {
+  const __m256i tmask = row_tail_mask(M);
+  for (int64_t r = 0; r < n; ++r) {
+    if (r + ahead < n && target[r + ahead] >= 0 && target[r + ahead] < first_new) {
+      prefetch_row(probs.row(target[r + ahead]), M);
+    }
+    const int32_t q = target[r];
+    if (q >= 0) {
+      dp[nd] = q;
+      const bool changed = fuse_row_avx2_m<NCH>(probs.row(q), in_rows + r * M, inv_sum[r], tmask);
+      // Unchanged probabilities (e.g. the same one-hot label again) leave the KL cache valid.
+      uint8_t& f = flags[q];
+      const bool newly = changed & !(f & kProbsChangedFlag);
+      f |= changed ? kProbsChangedFlag : 0;
+      nd += newly;
+    } else {
+      dp[nd++] = append(r);
+    }
+  }
+  return nd;
 }
 
 __attribute__((target("avx2"))) bool fuse_row_avx2(float* s, const float* in, float inv, int M) {
@@ -787,6 +833,7 @@ struct SplitMix64 {
 };
 
 constexpr uint8_t kProbsChanged = 1;
+static_assert(kProbsChanged == kProbsChangedFlag, "one bit");
 constexpr uint8_t kLinksChanged = 2;
 // Coordinates are bounded so that block keys fit the grid's packing (and far below the range
 // where float32 spacing approaches the merge radius).
@@ -1129,18 +1176,32 @@ IntegrateStats PointMap::integrate(const float* points, const float* probs, int6
   size_t nd = dirty_probs_.size();
   dirty_probs_.resize(nd + size_t(n));
   int32_t* dp = dirty_probs_.data();
+  auto append_row = [&](int64_t r) {
+    const float* in = probs + r * M_;
+    const float inv = inv_sum_[r];
+    for (int k = 0; k < M_; ++k) p[k] = in[k] * inv;
+    return append(points[r * 3], points[r * 3 + 1], points[r * 3 + 2], p);
+  };
+#ifdef NF_HAVE_AVX2_KL
+  const int nch = (M_ + 7) / 8;
+  if (use_avx2() && nch >= 1 && nch <= 4) {
+    auto loop = [&](auto tag) {
+      return fuse_append_rows_avx2_t<decltype(tag)::value>(probs_, flags_, target_.data(), first_new, probs,
+                                                            inv_sum_.data(), n, M_, kAhead, dp, nd, append_row);
+    };
+    nd = nch == 1 ? loop(std::integral_constant<int, 1>()) : nch == 2 ? loop(std::integral_constant<int, 2>())
+         : nch == 3 ? loop(std::integral_constant<int, 3>()) : loop(std::integral_constant<int, 4>());
+  } else
+#endif
   for (int64_t r = 0; r < n; ++r) {
     if (r + kAhead < n && target_[r + kAhead] >= 0 && target_[r + kAhead] < first_new) {
       prefetch_row(probs_.row(target_[r + kAhead]), M_);
     }
-    const float* in = probs + r * M_;
-    const float inv = inv_sum_[r];
     if (target_[r] >= 0) {
       dp[nd] = target_[r];
-      nd += fuse_into(target_[r], in, inv);
+      nd += fuse_into(target_[r], probs + r * M_, inv_sum_[r]);
     } else {
-      for (int k = 0; k < M_; ++k) p[k] = in[k] * inv;
-      dp[nd++] = append(points[r * 3], points[r * 3 + 1], points[r * 3 + 2], p);
+      dp[nd++] = append_row(r);
     }
   }
   dirty_probs_.resize(nd);
