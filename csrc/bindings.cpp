@@ -65,6 +65,27 @@ PYBIND11_MODULE(_fusion, m) {
              py::gil_scoped_release nogil;
              return self.integrate(pp, pr, n);
            })
+      // integrate() for the common case, without the Python wrapper's checks: (inserted, fused)
+      // when points and probs are C-contiguous native float32 arrays of shapes (N, 3) and (N, M),
+      // else None and nothing is done (the wrapper then checks, converts and names the problem).
+      .def("integrate_fast",
+           [](PointMap& self, py::handle points, py::handle probs) -> py::object {
+             if (!py::isinstance<FloatArray>(points) || !py::isinstance<FloatArray>(probs)) return py::none();
+             const auto a = py::reinterpret_borrow<py::array>(points);
+             const auto b = py::reinterpret_borrow<py::array>(probs);
+             if (a.ndim() != 2 || a.shape(1) != 3 || b.ndim() != 2 || b.shape(1) != self.config().num_classes ||
+                 a.shape(0) != b.shape(0))
+               return py::none();
+             const float* pp = static_cast<const float*>(a.data());
+             const float* pr = static_cast<const float*>(b.data());
+             const int64_t n = a.shape(0);
+             navfusion::IntegrateStats s;
+             {
+               py::gil_scoped_release nogil;
+               s = self.integrate(pp, pr, n);
+             }
+             return py::make_tuple(s.inserted, s.fused);
+           })
       .def("integrate_depth",
            // probs: the (H, W, num_classes) image, or with `index` ((H, W) int64 rows) a
            // (P, num_classes) table of rows (navfusion.probabilities.IndexedProbabilities).

@@ -41,6 +41,18 @@ class IntegrateStats:
     fused: int
 
 
+_new_object = object.__new__
+
+
+def _stats(inserted: int, fused: int) -> IntegrateStats:
+    """IntegrateStats(inserted, fused) without the frozen dataclass's __init__ (half the time)."""
+    s = _new_object(IntegrateStats)
+    d = s.__dict__
+    d["inserted"] = inserted
+    d["fused"] = fused
+    return s
+
+
 def _float32_image(a, ndim: int, name: str) -> np.ndarray:
     if not isinstance(a, np.ndarray):
         raise TypeError(f"{name} must be a numpy array, got {type(a).__name__}")
@@ -136,12 +148,17 @@ class PointMap:
         points: (N, 3) float32 metres. probs: (N, M) float32, >= 0, each row with a positive
         sum (normalised before use). Returns the counts of inserted and fused observations.
         """
-        points = _float32_rows(points, 3, "points")
-        probs = _float32_rows(probs, self.num_classes, "probs")
-        if len(points) != len(probs):
-            raise ValueError(f"points has {len(points)} rows but probs has {len(probs)}")
-        s = self._core.integrate(points, probs)
-        return IntegrateStats(int(s.inserted), int(s.fused))
+        # The common case (C-contiguous float32 arrays of the right shapes) goes straight to the
+        # core, which returns None for anything else: then the checks below name the problem.
+        r = self._core.integrate_fast(points, probs)
+        if r is None:
+            points = _float32_rows(points, 3, "points")
+            probs = _float32_rows(probs, self.num_classes, "probs")
+            if len(points) != len(probs):
+                raise ValueError(f"points has {len(points)} rows but probs has {len(probs)}")
+            s = self._core.integrate(points, probs)
+            r = int(s.inserted), int(s.fused)
+        return _stats(*r)
 
     def integrate_depth(self, depth: np.ndarray, probs_image: np.ndarray, intrinsics,
                         pose: np.ndarray, num_samples: int = 512, seed=None) -> IntegrateStats:
