@@ -1167,8 +1167,6 @@ IntegrateStats PointMap::integrate(const float* points, const float* probs, int6
   IntegrateStats stats;
   stats.inserted = would;
   stats.fused = n - would;
-  row_.resize(size_t(M_));
-  float* p = row_.data();  // an appended row, normalised
   constexpr int64_t kAhead = 8;  // fuse targets are known: request their rows early (4: 5 % slower, 12: slower)
   // Every row may add a point to the dirty list: room is made first, so that a fusion adds
   // its target without a branch on whether the target is newly dirty (about 40 % are, in no
@@ -1176,11 +1174,8 @@ IntegrateStats PointMap::integrate(const float* points, const float* probs, int6
   size_t nd = dirty_probs_.size();
   dirty_probs_.resize(nd + size_t(n));
   int32_t* dp = dirty_probs_.data();
-  auto append_row = [&](int64_t r) {
-    const float* in = probs + r * M_;
-    const float inv = inv_sum_[r];
-    for (int k = 0; k < M_; ++k) p[k] = in[k] * inv;
-    return append(points[r * 3], points[r * 3 + 1], points[r * 3 + 2], p);
+  auto append_row = [&](int64_t r) {  // normalised as it is stored
+    return append(points[r * 3], points[r * 3 + 1], points[r * 3 + 2], probs + r * M_, inv_sum_[r]);
   };
 #ifdef NF_HAVE_AVX2_KL
   const int nch = (M_ + 7) / 8;
@@ -1272,7 +1267,8 @@ void PointMap::insert_unmerged(const float* points, const float* probs, int64_t 
       link_new_points(first_new, static_cast<int32_t>(size()));
       throw InputError("points[" + std::to_string(r) + "] lies within merge_radius of an earlier point");
     }
-    dirty_probs_.push_back(append(px, py, pz, probs + r * M_));
+    // Verbatim: x * 1.0f is x for every value validate() lets through (no NaN).
+    dirty_probs_.push_back(append(px, py, pz, probs + r * M_, 1.0f));
   }
   link_new_points(first_new, static_cast<int32_t>(size()));
 }
@@ -1286,13 +1282,14 @@ bool PointMap::fuse_into(int32_t q, const float* in, float inv) {
   return newly;
 }
 
-int32_t PointMap::append(float px, float py, float pz, const float* p) {
+int32_t PointMap::append(float px, float py, float pz, const float* p, float scale) {
   const int32_t i = static_cast<int32_t>(size());
   float* xyz = xyz_.push_row();
   xyz[0] = px;
   xyz[1] = py;
   xyz[2] = pz;
-  std::memcpy(probs_.push_row(), p, sizeof(float) * M_);
+  float* pr = probs_.push_row();
+  for (int k = 0; k < M_; ++k) pr[k] = p[k] * scale;
   qlogp_.push_row();  // filled by refresh_consistency
   int32_t* l = links_.push_row();
   std::fill(l, l + kOctants, -1);
@@ -1548,7 +1545,7 @@ size_t PointMap::nbytes() const {
   // changed map are O(P)).
   const size_t scratch = (stale_.capacity() + target_.capacity() + call_head_.capacity() +
                           call_next_.capacity() + call_bucket_.capacity() + call_open_.capacity()) * sizeof(int32_t) +
-                         (target_d2_.capacity() + inv_sum_.capacity() + row_.capacity()) * sizeof(float) +
+                         (target_d2_.capacity() + inv_sum_.capacity()) * sizeof(float) +
                          changed_.capacity() + cand_.nbytes();
   return xyz_.nbytes() + probs_.nbytes() + qlogp_.nbytes() + links_.nbytes() +
          consistency_.nbytes() + flags_.nbytes() +

@@ -143,8 +143,9 @@ class PointMap {
   // Fuses input row `in` (1 / its sum: inv) into point q; returns whether q became dirty
   // (probabilities changed since the last refresh) now: the caller adds it to dirty_probs_.
   bool fuse_into(int32_t q, const float* in, float inv);
-  // Appends a point (dirty: the caller adds it to dirty_probs_) and returns its index.
-  int32_t append(float px, float py, float pz, const float* p_normalised);
+  // Appends a point with probabilities p[k] * scale (dirty: the caller adds it to
+  // dirty_probs_) and returns its index.
+  int32_t append(float px, float py, float pz, const float* p, float scale);
   void link_new_points(int32_t first, int32_t end);
 
   PointMapConfig cfg_;
@@ -167,7 +168,6 @@ class PointMap {
   std::vector<int32_t> target_;
   std::vector<float> target_d2_;
   std::vector<float> inv_sum_;
-  std::vector<float> row_;  // one normalised input row
   // The rows of the current integrate() call, hashed by cells of side > 2 * merge_radius
   // (resolve_within_call): bucket heads (-1 between calls), chain links, each row's bucket,
   // and the rows without a stored target.
