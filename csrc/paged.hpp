@@ -70,6 +70,17 @@ class RowStore {
   int width_;
   size_t size_ = 0;
   std::vector<std::unique_ptr<T[], Free>> pages_;
+
+ public:
+  // The page table's address and the width, copied: for loops that store through char (flag)
+  // pointers, after which the compiler reloads both from the store object for every row.
+  // Valid until the next push_row().
+  struct View {
+    const std::unique_ptr<T[], Free>* pages;
+    size_t width;
+    T* row(size_t i) const { return pages[i >> kLogRows].get() + (i & kMask) * width; }
+  };
+  View view() const { return View{pages_.data(), size_t(width_)}; }
 };
 
 }  // namespace navfusion

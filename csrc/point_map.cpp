@@ -1340,16 +1340,30 @@ void PointMap::link_new_points(int32_t first, int32_t end) {
       });
     }
     // 2. i's own links: per octant the minimum of (d2, index) as one 64-bit key (d2 >= 0
-    //    orders like its bits), without branches; the old neighbours' link rows are requested;
+    //    orders like its bits), without branches; the old neighbours' link rows are requested.
+    //    (The candidates' fields and the stores' page tables are read through local copies:
+    //    the flag stores of stage 4, through a char type, would make the compiler reload them
+    //    for every candidate.)
+    const int32_t* const cj = C.j.data();
+    const int32_t* const co = C.o.data();
+    const int32_t* const coj = C.oj.data();
+    int32_t* const ccur = C.cur.data();
+    const float* const cd2 = C.d2.data();
+    const float* const cqx = C.qx.data();
+    const float* const cqy = C.qy.data();
+    const float* const cqz = C.qz.data();
+    const auto L = links_.view();
+    const auto X = xyz_.view();
+    const auto F = flags_.view();
     uint64_t own_key[kOctants];
     std::fill(own_key, own_key + kOctants, ~uint64_t(0));
     for (size_t k = 0; k < n; ++k) {
       uint32_t bits;
-      std::memcpy(&bits, &C.d2[k], sizeof bits);
-      const uint64_t key = uint64_t(bits) << 32 | uint32_t(C.j[k]);
-      const int o = C.o[k];
+      std::memcpy(&bits, &cd2[k], sizeof bits);
+      const uint64_t key = uint64_t(bits) << 32 | uint32_t(cj[k]);
+      const int o = co[k];
       own_key[o] = key < own_key[o] ? key : own_key[o];
-      if (C.j[k] < first) __builtin_prefetch(links_.row(C.j[k]) + C.oj[k]);
+      if (cj[k] < first) __builtin_prefetch(L.row(cj[k]) + coj[k]);
     }
     int32_t own[kOctants];
     for (int o = 0; o < kOctants; ++o) own[o] = own_key[o] == ~uint64_t(0) ? -1 : int32_t(uint32_t(own_key[o]));
@@ -1357,26 +1371,26 @@ void PointMap::link_new_points(int32_t first, int32_t end) {
     //    (a missing link, -1 for 38 % of them in no predictable pattern, requests j's own
     //    position instead of branching: the index is selected with a mask);
     for (size_t k = 0; k < n; ++k) {
-      const int32_t j = C.j[k];
+      const int32_t j = cj[k];
       if (j >= first) continue;
-      const int32_t cur = links_.row(j)[C.oj[k]];
-      C.cur[k] = cur;
+      const int32_t cur = L.row(j)[coj[k]];
+      ccur[k] = cur;
       const int32_t none = cur >> 31;  // all ones for -1
-      __builtin_prefetch(xyz_.row(size_t((cur & ~none) | (j & none))));
+      __builtin_prefetch(X.row(size_t((cur & ~none) | (j & none))));
     }
     // 4. is i nearer to the old neighbour j than that link (ties: the lower index)? Without
     //    branching on the answer (a coin toss): the link is always written back, and j's
     //    flag set when it changed (the stale scan finds the flagged points).
     for (size_t k = 0; k < n; ++k) {
-      const int32_t j = C.j[k];
+      const int32_t j = cj[k];
       if (j >= first) continue;
-      const int32_t cur = C.cur[k];
-      const float* pk = xyz_.row(cur < 0 ? 0 : cur);
-      const float cur_d2 = dist2(C.qx[k], C.qy[k], C.qz[k], pk[0], pk[1], pk[2]);
-      const float d2 = C.d2[k];
+      const int32_t cur = ccur[k];
+      const float* pk = X.row(cur < 0 ? 0 : cur);
+      const float cur_d2 = dist2(cqx[k], cqy[k], cqz[k], pk[0], pk[1], pk[2]);
+      const float d2 = cd2[k];
       const bool better = (cur < 0) | (d2 < cur_d2) | ((d2 == cur_d2) & (i < cur));
-      links_.row(j)[C.oj[k]] = better ? i : cur;
-      flags_[j] |= better ? kLinksChanged : 0;
+      L.row(j)[coj[k]] = better ? i : cur;
+      *F.row(j) |= better ? kLinksChanged : 0;
     }
     std::copy(own, own + kOctants, links_.row(i));
   }
