@@ -251,6 +251,34 @@ __attribute__((target("avx2"))) void log_rows_avx2(const RowStore<float>& probs,
   for (int l = 0; l < 8; ++l) mask_bits[l] = (tail == 0 || l < tail) ? -1 : 0;
   const __m256i tmask = _mm256_load_si256(reinterpret_cast<const __m256i*>(mask_bits));
   const __m256 eps = _mm256_set1_ps(PointMap::kLogEps), scale = _mm256_set1_ps(kLogScale), half = _mm256_set1_ps(0.5f);
+  if (W == 32 && nch <= 4) {
+    // One cache line a row (M <= 30; rows are line-aligned): the row is assembled in two
+    // registers (the chunks, zeros after them, the self term in the last 4 bytes) and written
+    // with two aligned stores, not up to 12 small ones. The same bytes.
+    for (size_t s = 0; s < n; ++s) {
+      prefetch_log_rows(probs, qlogp, idx, s + kAhead, n, M);
+      const float* p = probs.row(idx[s]);
+      int16_t* q = qlogp.row(idx[s]);
+      __m256 acc = _mm256_setzero_ps();
+      __m128i part[4] = {_mm_setzero_si128(), _mm_setzero_si128(), _mm_setzero_si128(), _mm_setzero_si128()};
+#pragma GCC unroll 4
+      for (int c = 0; c < 4; ++c) {
+        if (c >= nch) break;
+        const __m256 pc = c == nch - 1 ? _mm256_maskload_ps(p + 8 * c, tmask) : _mm256_loadu_ps(p + 8 * c);
+        const __m256 v = fast_log8(_mm256_add_ps(pc, eps));
+        acc = _mm256_add_ps(acc, _mm256_mul_ps(pc, v));
+        const __m256i qi = _mm256_cvttps_epi32(_mm256_sub_ps(_mm256_mul_ps(v, scale), half));
+        part[c] = _mm_packs_epi32(_mm256_castsi256_si128(qi), _mm256_extracti128_si256(qi, 1));
+      }
+      __m128 h = _mm_add_ps(_mm256_castps256_ps128(acc), _mm256_extractf128_ps(acc, 1));
+      h = _mm_add_ps(h, _mm_movehl_ps(h, h));
+      h = _mm_add_ss(h, _mm_shuffle_ps(h, h, 1));
+      part[3] = _mm_insert_epi32(part[3], _mm_cvtsi128_si32(_mm_castps_si128(h)), 3);  // the self term
+      _mm256_store_si256(reinterpret_cast<__m256i*>(q), _mm256_set_m128i(part[1], part[0]));
+      _mm256_store_si256(reinterpret_cast<__m256i*>(q + 16), _mm256_set_m128i(part[3], part[2]));
+    }
+    return;
+  }
   for (size_t s = 0; s < n; ++s) {
     prefetch_log_rows(probs, qlogp, idx, s + kAhead, n, M);
     const float* p = probs.row(idx[s]);
