@@ -394,10 +394,6 @@ __attribute__((target("avx2"))) void kl_rows_avx2_t(const RowStore<float>& probs
 bool fuse_row(float* s, const float* in, float inv, int M);  // below
 bool check_rows(const float* probs, int64_t n, int M, float vmax, float* inv_sum);  // below
 
-// Paper eq. 1 for one row: s = normalise(max(s, in * inv)) per class, with the same float
-// operations in the same order as the portable code (lane_sum's 8 lanes and its reduction
-// tree), so bit for bit the same values; the tail lanes are masked (zeros in, nothing out).
-// Returns whether any bit of s changed. NCH = ceil(M / 8) at compile time, or 0 for any M.
 // The tail mask of a row of M floats (all lanes of the last chunk where M % 8 == 0).
 __attribute__((target("avx2"))) inline __m256i row_tail_mask(int M) {
   const int tail = M % 8;
