@@ -206,6 +206,8 @@ void kl_rows(const RowStore<float>& probs, const RowStore<int16_t>& qlogp, const
   }
 }
 
+constexpr uint8_t kProbsChangedFlag = 1;  // = kProbsChanged below (bit 0 of flags_)
+
 #if defined(__x86_64__) && defined(__GNUC__)
 #define NF_HAVE_AVX2_KL 1
 // kl_rows for AVX2 machines, chosen at run time (the wheel's baseline is SSE2): the 8
@@ -249,6 +251,34 @@ __attribute__((target("avx2"))) void log_rows_avx2(const RowStore<float>& probs,
   for (int l = 0; l < 8; ++l) mask_bits[l] = (tail == 0 || l < tail) ? -1 : 0;
   const __m256i tmask = _mm256_load_si256(reinterpret_cast<const __m256i*>(mask_bits));
   const __m256 eps = _mm256_set1_ps(PointMap::kLogEps), scale = _mm256_set1_ps(kLogScale), half = _mm256_set1_ps(0.5f);
+  if (W == 32 && nch <= 4) {
+    // One cache line a row (M <= 30; rows are line-aligned): the row is assembled in two
+    // registers (the chunks, zeros after them, the self term in the last 4 bytes) and written
+    // with two aligned stores, not up to 12 small ones. The same bytes.
+    for (size_t s = 0; s < n; ++s) {
+      prefetch_log_rows(probs, qlogp, idx, s + kAhead, n, M);
+      const float* p = probs.row(idx[s]);
+      int16_t* q = qlogp.row(idx[s]);
+      __m256 acc = _mm256_setzero_ps();
+      __m128i part[4] = {_mm_setzero_si128(), _mm_setzero_si128(), _mm_setzero_si128(), _mm_setzero_si128()};
+#pragma GCC unroll 4
+      for (int c = 0; c < 4; ++c) {
+        if (c >= nch) break;
+        const __m256 pc = c == nch - 1 ? _mm256_maskload_ps(p + 8 * c, tmask) : _mm256_loadu_ps(p + 8 * c);
+        const __m256 v = fast_log8(_mm256_add_ps(pc, eps));
+        acc = _mm256_add_ps(acc, _mm256_mul_ps(pc, v));
+        const __m256i qi = _mm256_cvttps_epi32(_mm256_sub_ps(_mm256_mul_ps(v, scale), half));
+        part[c] = _mm_packs_epi32(_mm256_castsi256_si128(qi), _mm256_extracti128_si256(qi, 1));
+      }
+      __m128 h = _mm_add_ps(_mm256_castps256_ps128(acc), _mm256_extractf128_ps(acc, 1));
+      h = _mm_add_ps(h, _mm_movehl_ps(h, h));
+      h = _mm_add_ss(h, _mm_shuffle_ps(h, h, 1));
+      part[3] = _mm_insert_epi32(part[3], _mm_cvtsi128_si32(_mm_castps_si128(h)), 3);  // the self term
+      _mm256_store_si256(reinterpret_cast<__m256i*>(q), _mm256_set_m128i(part[1], part[0]));
+      _mm256_store_si256(reinterpret_cast<__m256i*>(q + 16), _mm256_set_m128i(part[3], part[2]));
+    }
+    return;
+  }
   for (size_t s = 0; s < n; ++s) {
     prefetch_log_rows(probs, qlogp, idx, s + kAhead, n, M);
     const float* p = probs.row(idx[s]);
@@ -364,49 +394,89 @@ __attribute__((target("avx2"))) void kl_rows_avx2_t(const RowStore<float>& probs
 bool fuse_row(float* s, const float* in, float inv, int M);  // below
 bool check_rows(const float* probs, int64_t n, int M, float vmax, float* inv_sum);  // below
 
+// The tail mask of a row of M floats (all lanes of the last chunk where M % 8 == 0).
+__attribute__((target("avx2"))) inline __m256i row_tail_mask(int M) {
+  const int tail = M % 8;
+  alignas(32) int32_t mask_bits[8];
+  for (int l = 0; l < 8; ++l) mask_bits[l] = (tail == 0 || l < tail) ? -1 : 0;
+  return _mm256_load_si256(reinterpret_cast<const __m256i*>(mask_bits));
+}
+
+// fuse_row_avx2_t's work with the tail mask given (NCH > 0).
+template <int NCH>
+__attribute__((target("avx2"), always_inline)) inline bool fuse_row_avx2_m(float* s, const float* in, float inv,
+                                                                         __m256i tmask) {
+  const __m256 vinv = _mm256_set1_ps(inv);
+  __m256 f[NCH];
+  __m256 acc = _mm256_setzero_ps();
+#pragma GCC unroll 4
+  for (int c = 0; c < NCH; ++c) {
+    const bool last = c == NCH - 1;
+    const __m256 sv = last ? _mm256_maskload_ps(s + 8 * c, tmask) : _mm256_loadu_ps(s + 8 * c);
+    const __m256 pv = _mm256_mul_ps(last ? _mm256_maskload_ps(in + 8 * c, tmask) : _mm256_loadu_ps(in + 8 * c), vinv);
+    f[c] = _mm256_max_ps(sv, pv);  // sv > pv ? sv : pv, as the portable code
+    acc = _mm256_add_ps(acc, f[c]);
+  }
+  __m128 b = _mm_add_ps(_mm256_castps256_ps128(acc), _mm256_extractf128_ps(acc, 1));  // a0+a4, a1+a5, ...
+  b = _mm_hadd_ps(b, b);                                                                // (a0+a4)+(a1+a5), ...
+  const float sum = _mm_cvtss_f32(_mm_add_ss(b, _mm_shuffle_ps(b, b, 1)));
+  const __m256 vn = _mm256_set1_ps(1.0f / sum);
+  __m256i diff = _mm256_setzero_si256();
+#pragma GCC unroll 4
+  for (int c = 0; c < NCH; ++c) {
+    const bool last = c == NCH - 1;
+    const __m256 v = _mm256_mul_ps(f[c], vn);
+    const __m256 old = last ? _mm256_maskload_ps(s + 8 * c, tmask) : _mm256_loadu_ps(s + 8 * c);
+    diff = _mm256_or_si256(diff, _mm256_xor_si256(_mm256_castps_si256(v), _mm256_castps_si256(old)));
+    if (last) {
+      _mm256_maskstore_ps(s + 8 * c, tmask, v);
+    } else {
+      _mm256_storeu_ps(s + 8 * c, v);
+    }
+  }
+  return !_mm256_testz_si256(diff, diff);
+}
+
 // Paper eq. 1 for one row: s = normalise(max(s, in * inv)) per class, with the same float
 // operations in the same order as the portable code (lane_sum's 8 lanes and its reduction
 // tree), so bit for bit the same values; the tail lanes are masked (zeros in, nothing out).
 // Returns whether any bit of s changed. NCH = ceil(M / 8) at compile time, or 0 for any M.
 template <int NCH>
 __attribute__((target("avx2"))) bool fuse_row_avx2_t(float* s, const float* in, float inv, int M) {
-  const int nch = NCH > 0 ? NCH : (M + 7) / 8, tail = M % 8;
-  alignas(32) int32_t mask_bits[8];
-  for (int l = 0; l < 8; ++l) mask_bits[l] = (tail == 0 || l < tail) ? -1 : 0;
-  const __m256i tmask = _mm256_load_si256(reinterpret_cast<const __m256i*>(mask_bits));
-  const __m256 vinv = _mm256_set1_ps(inv);
-  constexpr int kMaxStatic = 4;
-  __m256 f[NCH > 0 ? NCH : kMaxStatic];
-  if (NCH > 0) {
-    __m256 acc = _mm256_setzero_ps();
-#pragma GCC unroll 4
-    for (int c = 0; c < nch; ++c) {
-      const bool last = c == nch - 1;
-      const __m256 sv = last ? _mm256_maskload_ps(s + 8 * c, tmask) : _mm256_loadu_ps(s + 8 * c);
-      const __m256 pv = _mm256_mul_ps(last ? _mm256_maskload_ps(in + 8 * c, tmask) : _mm256_loadu_ps(in + 8 * c), vinv);
-      f[c] = _mm256_max_ps(sv, pv);  // sv > pv ? sv : pv, as the portable code
-      acc = _mm256_add_ps(acc, f[c]);
-    }
-    __m128 b = _mm_add_ps(_mm256_castps256_ps128(acc), _mm256_extractf128_ps(acc, 1));  // a0+a4, a1+a5, ...
-    b = _mm_hadd_ps(b, b);                                                                // (a0+a4)+(a1+a5), ...
-    const float sum = _mm_cvtss_f32(_mm_add_ss(b, _mm_shuffle_ps(b, b, 1)));
-    const __m256 vn = _mm256_set1_ps(1.0f / sum);
-    __m256i diff = _mm256_setzero_si256();
-#pragma GCC unroll 4
-    for (int c = 0; c < nch; ++c) {
-      const bool last = c == nch - 1;
-      const __m256 v = _mm256_mul_ps(f[c], vn);
-      const __m256 old = last ? _mm256_maskload_ps(s + 8 * c, tmask) : _mm256_loadu_ps(s + 8 * c);
-      diff = _mm256_or_si256(diff, _mm256_xor_si256(_mm256_castps_si256(v), _mm256_castps_si256(old)));
-      if (last) {
-        _mm256_maskstore_ps(s + 8 * c, tmask, v);
-      } else {
-        _mm256_storeu_ps(s + 8 * c, v);
-      }
-    }
-    return !_mm256_testz_si256(diff, diff);
-  }
+  constexpr int kN = NCH > 0 ? NCH : 1;
+  if (NCH > 0) return fuse_row_avx2_m<kN>(s, in, inv, row_tail_mask(M));
   return fuse_row(s, in, inv, M);  // any M: the portable code
+}
+
+// integrate()'s phase 3 (fusions and appends in row order) for AVX2 machines, NCH = ceil(M / 8)
+// > 0 at compile time: the loop of PointMap::integrate with the row fusion inlined and its tail
+// mask made once per call (through fuse_row_avx2 it was a call, a dispatch on M and a mask per
+// row). The same fusions, flags and dirty list. append(r) appends row r and returns its index.
+template <int NCH, class Append>
+__attribute__((target("avx2"))) size_t fuse_append_rows_avx2_t(RowStore<float>& probs, RowStore<uint8_t>& flags,
+                                                               const int32_t* target, int32_t first_new,
+                                                               const float* in_rows, const float* inv_sum, int64_t n,
+                                                               int M, int64_t ahead, int32_t* dp, size_t nd,
+                                                               Append&& append) {
+  const __m256i tmask = row_tail_mask(M);
+  for (int64_t r = 0; r < n; ++r) {
+    if (r + ahead < n && target[r + ahead] >= 0 && target[r + ahead] < first_new) {
+      prefetch_row(probs.row(target[r + ahead]), M);
+    }
+    const int32_t q = target[r];
+    if (q >= 0) {
+      dp[nd] = q;
+      const bool changed = fuse_row_avx2_m<NCH>(probs.row(q), in_rows + r * M, inv_sum[r], tmask);
+      // Unchanged probabilities (e.g. the same one-hot label again) leave the KL cache valid.
+      uint8_t& f = flags[q];
+      const bool newly = changed & !(f & kProbsChangedFlag);
+      f |= changed ? kProbsChangedFlag : 0;
+      nd += newly;
+    } else {
+      dp[nd++] = append(r);
+    }
+  }
+  return nd;
 }
 
 __attribute__((target("avx2"))) bool fuse_row_avx2(float* s, const float* in, float inv, int M) {
@@ -787,6 +857,7 @@ struct SplitMix64 {
 };
 
 constexpr uint8_t kProbsChanged = 1;
+static_assert(kProbsChanged == kProbsChangedFlag, "one bit");
 constexpr uint8_t kLinksChanged = 2;
 // Coordinates are bounded so that block keys fit the grid's packing (and far below the range
 // where float32 spacing approaches the merge radius).
@@ -1120,8 +1191,6 @@ IntegrateStats PointMap::integrate(const float* points, const float* probs, int6
   IntegrateStats stats;
   stats.inserted = would;
   stats.fused = n - would;
-  row_.resize(size_t(M_));
-  float* p = row_.data();  // an appended row, normalised
   constexpr int64_t kAhead = 8;  // fuse targets are known: request their rows early (4: 5 % slower, 12: slower)
   // Every row may add a point to the dirty list: room is made first, so that a fusion adds
   // its target without a branch on whether the target is newly dirty (about 40 % are, in no
@@ -1129,18 +1198,29 @@ IntegrateStats PointMap::integrate(const float* points, const float* probs, int6
   size_t nd = dirty_probs_.size();
   dirty_probs_.resize(nd + size_t(n));
   int32_t* dp = dirty_probs_.data();
+  auto append_row = [&](int64_t r) {  // normalised as it is stored
+    return append(points[r * 3], points[r * 3 + 1], points[r * 3 + 2], probs + r * M_, inv_sum_[r]);
+  };
+#ifdef NF_HAVE_AVX2_KL
+  const int nch = (M_ + 7) / 8;
+  if (use_avx2() && nch >= 1 && nch <= 4) {
+    auto loop = [&](auto tag) {
+      return fuse_append_rows_avx2_t<decltype(tag)::value>(probs_, flags_, target_.data(), first_new, probs,
+                                                            inv_sum_.data(), n, M_, kAhead, dp, nd, append_row);
+    };
+    nd = nch == 1 ? loop(std::integral_constant<int, 1>()) : nch == 2 ? loop(std::integral_constant<int, 2>())
+         : nch == 3 ? loop(std::integral_constant<int, 3>()) : loop(std::integral_constant<int, 4>());
+  } else
+#endif
   for (int64_t r = 0; r < n; ++r) {
     if (r + kAhead < n && target_[r + kAhead] >= 0 && target_[r + kAhead] < first_new) {
       prefetch_row(probs_.row(target_[r + kAhead]), M_);
     }
-    const float* in = probs + r * M_;
-    const float inv = inv_sum_[r];
     if (target_[r] >= 0) {
       dp[nd] = target_[r];
-      nd += fuse_into(target_[r], in, inv);
+      nd += fuse_into(target_[r], probs + r * M_, inv_sum_[r]);
     } else {
-      for (int k = 0; k < M_; ++k) p[k] = in[k] * inv;
-      dp[nd++] = append(points[r * 3], points[r * 3 + 1], points[r * 3 + 2], p);
+      dp[nd++] = append_row(r);
     }
   }
   dirty_probs_.resize(nd);
@@ -1211,7 +1291,8 @@ void PointMap::insert_unmerged(const float* points, const float* probs, int64_t 
       link_new_points(first_new, static_cast<int32_t>(size()));
       throw InputError("points[" + std::to_string(r) + "] lies within merge_radius of an earlier point");
     }
-    dirty_probs_.push_back(append(px, py, pz, probs + r * M_));
+    // Verbatim: x * 1.0f is x for every value validate() lets through (no NaN).
+    dirty_probs_.push_back(append(px, py, pz, probs + r * M_, 1.0f));
   }
   link_new_points(first_new, static_cast<int32_t>(size()));
 }
@@ -1225,13 +1306,14 @@ bool PointMap::fuse_into(int32_t q, const float* in, float inv) {
   return newly;
 }
 
-int32_t PointMap::append(float px, float py, float pz, const float* p) {
+int32_t PointMap::append(float px, float py, float pz, const float* p, float scale) {
   const int32_t i = static_cast<int32_t>(size());
   float* xyz = xyz_.push_row();
   xyz[0] = px;
   xyz[1] = py;
   xyz[2] = pz;
-  std::memcpy(probs_.push_row(), p, sizeof(float) * M_);
+  float* pr = probs_.push_row();
+  for (int k = 0; k < M_; ++k) pr[k] = p[k] * scale;
   qlogp_.push_row();  // filled by refresh_consistency
   int32_t* l = links_.push_row();
   std::fill(l, l + kOctants, -1);
@@ -1282,16 +1364,30 @@ void PointMap::link_new_points(int32_t first, int32_t end) {
       });
     }
     // 2. i's own links: per octant the minimum of (d2, index) as one 64-bit key (d2 >= 0
-    //    orders like its bits), without branches; the old neighbours' link rows are requested;
+    //    orders like its bits), without branches; the old neighbours' link rows are requested.
+    //    (The candidates' fields and the stores' page tables are read through local copies:
+    //    the flag stores of stage 4, through a char type, would make the compiler reload them
+    //    for every candidate.)
+    const int32_t* const cj = C.j.data();
+    const int32_t* const co = C.o.data();
+    const int32_t* const coj = C.oj.data();
+    int32_t* const ccur = C.cur.data();
+    const float* const cd2 = C.d2.data();
+    const float* const cqx = C.qx.data();
+    const float* const cqy = C.qy.data();
+    const float* const cqz = C.qz.data();
+    const auto L = links_.view();
+    const auto X = xyz_.view();
+    const auto F = flags_.view();
     uint64_t own_key[kOctants];
     std::fill(own_key, own_key + kOctants, ~uint64_t(0));
     for (size_t k = 0; k < n; ++k) {
       uint32_t bits;
-      std::memcpy(&bits, &C.d2[k], sizeof bits);
-      const uint64_t key = uint64_t(bits) << 32 | uint32_t(C.j[k]);
-      const int o = C.o[k];
+      std::memcpy(&bits, &cd2[k], sizeof bits);
+      const uint64_t key = uint64_t(bits) << 32 | uint32_t(cj[k]);
+      const int o = co[k];
       own_key[o] = key < own_key[o] ? key : own_key[o];
-      if (C.j[k] < first) __builtin_prefetch(links_.row(C.j[k]) + C.oj[k]);
+      if (cj[k] < first) __builtin_prefetch(L.row(cj[k]) + coj[k]);
     }
     int32_t own[kOctants];
     for (int o = 0; o < kOctants; ++o) own[o] = own_key[o] == ~uint64_t(0) ? -1 : int32_t(uint32_t(own_key[o]));
@@ -1299,26 +1395,26 @@ void PointMap::link_new_points(int32_t first, int32_t end) {
     //    (a missing link, -1 for 38 % of them in no predictable pattern, requests j's own
     //    position instead of branching: the index is selected with a mask);
     for (size_t k = 0; k < n; ++k) {
-      const int32_t j = C.j[k];
+      const int32_t j = cj[k];
       if (j >= first) continue;
-      const int32_t cur = links_.row(j)[C.oj[k]];
-      C.cur[k] = cur;
+      const int32_t cur = L.row(j)[coj[k]];
+      ccur[k] = cur;
       const int32_t none = cur >> 31;  // all ones for -1
-      __builtin_prefetch(xyz_.row(size_t((cur & ~none) | (j & none))));
+      __builtin_prefetch(X.row(size_t((cur & ~none) | (j & none))));
     }
     // 4. is i nearer to the old neighbour j than that link (ties: the lower index)? Without
     //    branching on the answer (a coin toss): the link is always written back, and j's
     //    flag set when it changed (the stale scan finds the flagged points).
     for (size_t k = 0; k < n; ++k) {
-      const int32_t j = C.j[k];
+      const int32_t j = cj[k];
       if (j >= first) continue;
-      const int32_t cur = C.cur[k];
-      const float* pk = xyz_.row(cur < 0 ? 0 : cur);
-      const float cur_d2 = dist2(C.qx[k], C.qy[k], C.qz[k], pk[0], pk[1], pk[2]);
-      const float d2 = C.d2[k];
+      const int32_t cur = ccur[k];
+      const float* pk = X.row(cur < 0 ? 0 : cur);
+      const float cur_d2 = dist2(cqx[k], cqy[k], cqz[k], pk[0], pk[1], pk[2]);
+      const float d2 = cd2[k];
       const bool better = (cur < 0) | (d2 < cur_d2) | ((d2 == cur_d2) & (i < cur));
-      links_.row(j)[C.oj[k]] = better ? i : cur;
-      flags_[j] |= better ? kLinksChanged : 0;
+      L.row(j)[coj[k]] = better ? i : cur;
+      *F.row(j) |= better ? kLinksChanged : 0;
     }
     std::copy(own, own + kOctants, links_.row(i));
   }
@@ -1487,7 +1583,7 @@ size_t PointMap::nbytes() const {
   // changed map are O(P)).
   const size_t scratch = (stale_.capacity() + target_.capacity() + call_head_.capacity() +
                           call_next_.capacity() + call_bucket_.capacity() + call_open_.capacity()) * sizeof(int32_t) +
-                         (target_d2_.capacity() + inv_sum_.capacity() + row_.capacity()) * sizeof(float) +
+                         (target_d2_.capacity() + inv_sum_.capacity()) * sizeof(float) +
                          changed_.capacity() + cand_.nbytes();
   return xyz_.nbytes() + probs_.nbytes() + qlogp_.nbytes() + links_.nbytes() +
          consistency_.nbytes() + flags_.nbytes() +
