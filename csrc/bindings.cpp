@@ -57,18 +57,11 @@ PYBIND11_MODULE(_fusion, m) {
            py::arg("num_classes"), py::arg("block_size"), py::arg("merge_radius"),
            py::arg("link_radius_min"), py::arg("link_radius_max"), py::arg("max_points"))
       .def("__len__", &PointMap::size)
+      // (inserted, fused) when points and probs are C-contiguous native float32 arrays of shapes
+      // (N, 3) and (N, M); else None and nothing is done: nothing is converted here, the Python
+      // wrapper then checks, converts (or names the problem) and calls again. Bad values raise
+      // InputError from the core before anything changes.
       .def("integrate",
-           [](PointMap& self, FloatArray points, FloatArray probs) {
-             const int64_t n = check_points(self, points, probs);
-             const float* pp = points.data();
-             const float* pr = probs.data();
-             py::gil_scoped_release nogil;
-             return self.integrate(pp, pr, n);
-           })
-      // integrate() for the common case, without the Python wrapper's checks: (inserted, fused)
-      // when points and probs are C-contiguous native float32 arrays of shapes (N, 3) and (N, M),
-      // else None and nothing is done (the wrapper then checks, converts and names the problem).
-      .def("integrate_fast",
            [](PointMap& self, py::handle points, py::handle probs) -> py::object {
              if (!py::isinstance<FloatArray>(points) || !py::isinstance<FloatArray>(probs)) return py::none();
              const auto a = py::reinterpret_borrow<py::array>(points);

@@ -94,7 +94,7 @@ class TriangleRasterizer {
   std::vector<double> cam_;      // V*3
   std::vector<double> uv_;       // V*2
   std::vector<uint8_t> code_;    // V
-  std::vector<double> inv_z_;
+  std::vector<double> inv_z_;    // H*W: 1/z of the nearest triangle so far (0 = none)
   static constexpr int kBuckets = 512;  // depth buckets of 1/16 m for the near-to-far order
   std::vector<int32_t> order_, sorted_, bucket_start_;
   std::vector<uint16_t> bucket_of_;
@@ -103,7 +103,7 @@ class TriangleRasterizer {
   static constexpr int kTile = 8;
   int tiles_x_ = 0;
   std::vector<double> tile_min_;
-  std::vector<uint8_t> tile_dirty_;    // H*W
+  std::vector<uint8_t> tile_dirty_;  // per tile, as tile_min_
   // Per camera (rebuilt when it changes): ray slopes (W, H) and 1 / |ray| per pixel.
   void prepare_rays(const PinholeCamera& cam);
   PinholeCamera rays_for_;

@@ -21,7 +21,6 @@ struct FrameCombos {
 bool frame_combos(const int32_t* instance, const int16_t* category, const int64_t* cell, int64_t n,
                   int64_t cells, int32_t hi_id, int64_t* combo, FrameCombos& out);
 
-
 // Per combo, over the pixels of every other row and column (rows 0, 2, ..., cols 0, 2, ...):
 // their count, the sum of their depths (depth > 0, else `far`) and of their cos_incidence, each
 // summed in float64 in row-major pixel order (numpy.bincount's order and precision). combo:

@@ -149,15 +149,15 @@ class PointMap:
         sum (normalised before use). Returns the counts of inserted and fused observations.
         """
         # The common case (C-contiguous float32 arrays of the right shapes) goes straight to the
-        # core, which returns None for anything else: then the checks below name the problem.
-        r = self._core.integrate_fast(points, probs)
+        # core, which returns None for anything else: then the checks below name the problem or
+        # make such arrays.
+        r = self._core.integrate(points, probs)
         if r is None:
             points = _float32_rows(points, 3, "points")
             probs = _float32_rows(probs, self.num_classes, "probs")
             if len(points) != len(probs):
                 raise ValueError(f"points has {len(points)} rows but probs has {len(probs)}")
-            s = self._core.integrate(points, probs)
-            r = int(s.inserted), int(s.fused)
+            r = self._core.integrate(points, probs)
         return _stats(*r)
 
     def integrate_depth(self, depth: np.ndarray, probs_image: np.ndarray, intrinsics,

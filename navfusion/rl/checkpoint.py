@@ -32,8 +32,8 @@ import torch
 
 FORMAT = "navfusion-ppo-1"
 POLICY_FORMAT = "navfusion-policy-1"
-REQUIRED = ("format", "model", "optimizer", "config", "iteration", "frames", "decisions", "episodes", "rng")
 POLICY_REQUIRED = ("format", "model", "config", "iteration", "frames", "decisions", "episodes")
+REQUIRED = POLICY_REQUIRED + ("optimizer", "rng")  # a training checkpoint: the policies + what resume needs
 
 
 def rng_state() -> dict:
@@ -132,8 +132,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("out")
     args = parser.parse_args(argv)
     out = export_policy(args.checkpoint, args.out)
-    state = load_checkpoint(out, resumable=False)
-    print(f"wrote {out} ({out.stat().st_size / 1e6:.1f} MB): iteration {state['iteration']}, {state['frames']} frames")
+    print(f"wrote {out} ({out.stat().st_size / 1e6:.1f} MB)")
 
 
 if __name__ == "__main__":
